@@ -1,0 +1,33 @@
+# Barrett BH8 hand (dex-urdf bhand_model); kinematics from dexsuite/dex-urdf (see fact sheet), geometry authored by warpgrasp
+description: hand.urdf
+palm_link: base_link
+# palm top faces +z; the fact sheet's mid-range guess [0.001, -0.135, 0.991] leans to -y only
+# because finger 3 sits on that side, so we use the symmetric palm normal
+approach_axis: [0.0, 0.0, 1.0]
+# palm top (knuckles) at z 0.091; the flat-open fingers lie at z 0.065..0.12
+palm_offset: [0.10, 0.15]
+# zero pose is flat open with fingers 1 and 2 facing finger 3; med/dist close toward NEGATIVE values here
+open_pose:
+  finger_1_prox_joint: 0.0
+  finger_1_med_joint: 0.0
+  finger_1_dist_joint: 0.0
+  finger_2_prox_joint: 0.0
+  finger_2_med_joint: 0.0
+  finger_2_dist_joint: 0.0
+  finger_3_med_joint: 0.0
+  finger_3_dist_joint: 0.0
+closed_pose:
+  finger_1_prox_joint: 0.0
+  finger_1_med_joint: -1.9
+  finger_1_dist_joint: -0.785
+  finger_2_prox_joint: 0.0
+  finger_2_med_joint: -1.9
+  finger_2_dist_joint: -0.785
+  finger_3_med_joint: -1.9
+  finger_3_dist_joint: -0.785
+contact_links: [base_link, finger_1_prox_link, finger_2_prox_link,
+                finger_1_med_liink, finger_2_med_link, finger_3_med_link,
+                finger_1_dist_link, finger_2_dist_link, finger_3_dist_link]
+surface_samples_per_link: 48
+collision_exceptions: []
+barrier: {object_threshold: 0.005, self_threshold: 0.002}

@@ -1,0 +1,4 @@
+"""Warp code only (@wp.func / @wp.kernel): kinematics, geometry queries, energies, barriers, contact maps.
+
+No file I/O, no torch, no CLI. Kernels take inputs first, then `# outputs`; output parameters end in `_out`.
+"""

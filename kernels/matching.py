@@ -1,0 +1,115 @@
+"""Per-step correspondence queries (off the tape): nearest object points of hand samples, contact selection.
+
+Their outputs are constants of the energies that follow (point-to-plane, normal alignment, force closure,
+hand -> object barrier), so these kernels are launched with record_tape=False and built without adjoints.
+"""
+
+import warp as wp
+
+from .geometry import object_closest
+
+
+@wp.kernel(enable_backward=False)
+def match_points_kernel(
+    mesh: wp.uint64,
+    sign_method: int,
+    max_dist: float,
+    points: wp.array2d(dtype=wp.vec3),
+    # outputs
+    closest_out: wp.array2d(dtype=wp.vec3),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    dist_out: wp.array2d(dtype=float),
+):
+    """Nearest object point y, its outward normal n^y and the signed distance d of hand points x.
+
+    Launch dim (B, P); points, closest_out, normal_out, dist_out [B, P]. A point with nothing within max_dist
+    gets y = x, n^y = 0 and d = max_dist: a zero normal marks it unmatched and the energies skip it. For the
+    collision barrier use max_dist >= the object extent, or deeply penetrating points go unmatched.
+    """
+    b, i = wp.tid()
+    x = points[b, i]
+    hit = object_closest(mesh, sign_method, x, max_dist)
+    if hit.found != 0:
+        closest_out[b, i] = hit.point
+        normal_out[b, i] = hit.normal
+        dist_out[b, i] = hit.distance
+    else:
+        closest_out[b, i] = x
+        normal_out[b, i] = wp.vec3(0.0)
+        dist_out[b, i] = max_dist
+
+
+@wp.kernel(enable_backward=False)
+def select_contacts_kernel(
+    points: wp.array2d(dtype=wp.vec3),
+    dist: wp.array2d(dtype=float),
+    fraction: float,
+    # outputs
+    contact_idx_out: wp.array2d(dtype=int),
+):
+    """K force-closure contacts per grasp (DiPGrasp): farthest point sampling among the hand points nearest
+    the object.
+
+    Launch dim B; points, dist [B, P] (from match_points_kernel); contact_idx_out [B, K] indices into P.
+    Candidates are the m = max(K, ceil(fraction * P)) points of smallest |d| (ties at the m-th value are all
+    kept). FPS starts at the point of smallest |d| (first index on ties) and then adds the candidate farthest
+    from those chosen. Cost: the quantile by bisection on the value (at most 80 counting passes over P), then
+    O(K^2 P) for FPS; no scratch memory. Contacts repeat when fewer than K candidates exist.
+    """
+    b = wp.tid()
+    P = points.shape[1]
+    K = contact_idx_out.shape[1]
+    m = wp.min(wp.max(int(wp.ceil(fraction * float(P))), K), P)
+
+    # Start point and the bracket [lo, hi] of the m-th smallest |d|: count(|d| <= lo) < m <= count(|d| <= hi).
+    best = int(0)
+    hi = float(0.0)
+    for i in range(P):
+        a = wp.abs(dist[b, i])
+        hi = wp.max(hi, a)
+        if a < wp.abs(dist[b, best]):
+            best = i
+    lo = float(-1.0)
+    for _it in range(80):
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            break  # lo and hi are adjacent floats: hi is the m-th value exactly
+        count = int(0)
+        for i in range(P):
+            if wp.abs(dist[b, i]) <= mid:
+                count += 1
+        if count >= m:
+            hi = mid
+        else:
+            lo = mid
+
+    contact_idx_out[b, 0] = best
+    for k in range(1, K):
+        far = best
+        far_d2 = float(-1.0)
+        for i in range(P):
+            if wp.abs(dist[b, i]) <= hi:
+                x = points[b, i]
+                d2 = float(1.0e30)
+                for j in range(k):
+                    d2 = wp.min(d2, wp.length_sq(x - points[b, contact_idx_out[b, j]]))
+                if d2 > far_d2:
+                    far_d2 = d2
+                    far = i
+        contact_idx_out[b, k] = far
+
+
+@wp.kernel(enable_backward=False)
+def weight_matches_kernel(
+    point_weight: wp.array(dtype=float),
+    # outputs
+    normal_out: wp.array2d(dtype=wp.vec3),
+    dist_out: wp.array2d(dtype=float),
+):
+    """Unmatch the samples the contact energies ignore (point_weight [P] == 0: the backs of the fingers):
+    a zero normal skips them in every contact term and a huge distance keeps them out of contact selection.
+    Launch dim (B, P); normal_out, dist_out [B, P] from match_points_kernel, edited in place."""
+    b, i = wp.tid()
+    if point_weight[i] == 0.0:
+        normal_out[b, i] = wp.vec3(0.0)
+        dist_out[b, i] = 1.0e10

@@ -1,0 +1,163 @@
+"""Bad hands, specs, objects and grasp arrays raise a clear error that names the file and element."""
+
+import os
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+import warpgrasp as wg
+from warpgrasp.errors import GraspFileError, HandDescriptionError, HandSpecError, ObjectError
+
+from conftest import write_urdf
+
+J = {"name": "j1", "type": "revolute", "parent": "a", "child": "b"}
+
+
+def load(path, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return wg.load_hand(path, device="cpu", **kw)
+
+
+def test_missing_mesh_file_is_named(tmp_path):
+    extra = ('<link name="m"><collision><geometry><mesh filename="package://hand/meshes/finger.stl"/></geometry>'
+             '</collision></link><joint name="jm" type="fixed"><parent link="a"/><child link="m"/></joint>')
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J], extra)
+    with pytest.raises(HandDescriptionError, match=r"link 'm'.*finger\.stl.*not found"):
+        load(path)
+
+
+def test_unknown_joint_type_is_named(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [{**J, "type": "spherical"}])
+    with pytest.raises(HandDescriptionError, match=r"joint 'j1'.*unsupported type 'spherical'"):
+        load(path)
+
+
+def test_cycle_is_refused(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J, {**J, "name": "j2", "parent": "b", "child": "a"}])
+    with pytest.raises(HandDescriptionError, match="cycle"):
+        load(path)
+
+
+def test_disconnected_tree_is_refused(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b", "c"], [J])
+    with pytest.raises(HandDescriptionError, match=r"not connected.*roots found: a, c"):
+        load(path)
+
+
+def test_link_with_two_parents_is_refused(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b", "c"], [J, {**J, "name": "j2", "parent": "c"}])
+    with pytest.raises(HandDescriptionError, match="child of two joints"):
+        load(path)
+
+
+def test_zero_axis_and_inverted_limits(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [{**J, "axis": "0 0 0"}])
+    with pytest.raises(HandDescriptionError, match=r"joint 'j1'.*zero-length"):
+        load(path)
+    path = write_urdf(tmp_path / "h2.urdf", ["a", "b"], [{**J, "lower": 1, "upper": -1}])
+    with pytest.raises(HandDescriptionError, match=r"joint 'j1'.*lower=1.0 > upper=-1.0"):
+        load(path)
+
+
+def test_mimic_loop_is_refused(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b", "c"], [
+        {**J, "mimic": "j2"}, {**J, "name": "j2", "child": "c", "mimic": "j1"}])
+    with pytest.raises(HandDescriptionError, match="mimic joints form a loop"):
+        load(path)
+
+
+def test_spec_naming_missing_link(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J])
+    with pytest.raises(HandSpecError, match=r"palm_link 'palm'.*not a link"):
+        load(path, spec={"palm_link": "palm"})
+    with pytest.raises(HandSpecError, match=r"contact_links names 'tip'"):
+        load(path, spec={"contact_links": ["b", "tip"]})
+    with pytest.raises(HandSpecError, match=r"open_pose\['j1'\] = 5"):
+        load(path, spec={"open_pose": {"j1": 5}})
+    (tmp_path / "spec.yaml").write_text("palm_lnk: a\n")
+    with pytest.raises(HandSpecError, match="unknown keys"):
+        load(path)
+
+
+def test_unknown_hand_name_lists_shipped_hands():
+    with pytest.raises(HandDescriptionError, match="unknown hand 'no_such_hand'"):
+        wg.load_hand("no_such_hand", device="cpu")
+
+
+def test_missing_description_file():
+    with pytest.raises(HandDescriptionError, match="not found"):
+        wg.load_hand("/nonexistent/hand.urdf", device="cpu")
+
+
+def test_spec_without_inference_warns(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J])
+    with pytest.warns(UserWarning, match="inferred palm_link"):
+        wg.load_hand(path, device="cpu")
+
+
+def test_empty_mesh():
+    with pytest.raises(ObjectError, match="empty"):
+        wg.load_object(trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int)), device="cpu")
+
+
+def test_nan_vertices(tmp_path):
+    box = trimesh.creation.box(extents=[0.05, 0.05, 0.05])
+    v = box.vertices.copy()
+    v[3] = np.nan
+    path = tmp_path / "nan.obj"
+    with open(path, "w") as f:
+        f.writelines(f"v {a} {b} {c}\n" for a, b, c in v)
+        f.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in box.faces)
+    with pytest.raises(ObjectError, match=r"nan\.obj: vertex 3 is NaN"):
+        wg.load_object(str(path), device="cpu")
+
+
+def test_zero_area_faces_are_removed_with_a_warning_or_refused():
+    box = trimesh.creation.box(extents=[0.05, 0.05, 0.05])
+    faces = np.concatenate([box.faces, [[0, 0, 1], [2, 2, 2]]])
+    with pytest.warns(UserWarning, match="removed 2 zero-area faces"):
+        obj = wg.load_object(trimesh.Trimesh(box.vertices, faces, process=False), device="cpu")
+    assert len(obj.faces) == 12
+    flat = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]], process=False)
+    with pytest.raises(ObjectError, match="zero area|empty"):
+        wg.load_object(flat, device="cpu")
+
+
+def test_missing_object_file():
+    with pytest.raises(ObjectError, match="object file not found"):
+        wg.load_object("/nonexistent/mug.stl", device="cpu")
+
+
+def test_point_clouds_empty_and_nan():
+    with pytest.raises(ObjectError, match="empty"):
+        wg.ObjectModel.from_points(np.zeros((0, 3)), device="cpu")
+    pts = np.random.default_rng(0).normal(size=(50, 3))
+    pts[7] = np.nan
+    with pytest.raises(ObjectError, match="index 7"):
+        wg.ObjectModel.from_points(pts, device="cpu")
+
+
+def test_pose_of_wrong_shape_or_nan(tmp_path):
+    from warpgrasp.kinematics import check_pose
+
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J])
+    hand = load(path)
+    with pytest.raises(GraspFileError, match=r"needs \[B, 10\]"):
+        check_pose(hand, np.zeros((3, 12)))
+    bad = np.tile([0, 0, 0, 1, 0, 0, 0, 1, 0, 0.0], (2, 1))
+    bad[1, 2] = np.nan
+    with pytest.raises(GraspFileError, match="row 1"):
+        check_pose(hand, bad)
+
+
+def test_grasp_file_of_another_hand(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J])
+    hand = load(path)
+    g = wg.Grasps("other", ("x", "y"), np.tile([0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0.0], (2, 1)))
+    g.save(tmp_path / "g.npz")
+    with pytest.raises(GraspFileError, match="file is for hand 'other'"):
+        wg.Grasps.load(tmp_path / "g.npz", hand=hand)
+    assert not any(f.endswith(".tmp.npz") for f in os.listdir(tmp_path))

@@ -1,0 +1,33 @@
+"""warpgrasp: grasp synthesis for any robot hand, heavy work in NVIDIA Warp kernels.
+
+Public API (see README): load_hand, list_hands, load_object, ObjectModel.from_points, forward_kinematics,
+hand_samples, Grasps.
+"""
+
+import os as _os
+
+# In a source checkout kernels/ sits beside warpgrasp/; installed, it is warpgrasp/kernels. Either way the
+# import name is warpgrasp.kernels.
+_checkout = _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))
+if not _os.path.isdir(_os.path.join(_os.path.dirname(__file__), "kernels")) and _os.path.isfile(
+        _os.path.join(_checkout, "kernels", "__init__.py")):
+    __path__.append(_checkout)  # noqa: F821 (package __path__)
+
+from .errors import (GraspFileError, HandDescriptionError, HandSpecError, ObjectError, OptionsError,  # noqa: E402
+                     WarpGraspError)
+from .grasps import Grasps  # noqa: E402
+from .hand_model import list_hands, load_hand  # noqa: E402
+from .kinematics import forward_kinematics, hand_samples, transform_samples  # noqa: E402
+from .object_model import list_objects, load_object  # noqa: E402
+from .types import HandModel, ObjectModel  # noqa: E402
+from .options import PlanOptions  # noqa: E402
+from .planner import plan, optimize, final_check, evaluate_energy  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "load_hand", "list_hands", "load_object", "list_objects", "HandModel", "ObjectModel", "Grasps",
+    "forward_kinematics", "transform_samples", "hand_samples",
+    "PlanOptions", "plan", "optimize", "final_check", "evaluate_energy",
+    "WarpGraspError", "HandDescriptionError", "HandSpecError", "ObjectError", "GraspFileError", "OptionsError",
+]

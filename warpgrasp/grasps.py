@@ -1,0 +1,156 @@
+"""Grasps: a batch of grasp vectors with their energies, checks and metadata; saved as .npz + JSON metadata."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import GraspFileError
+
+__all__ = ["Grasps", "atomic_write"]
+
+FORMAT_VERSION = 1
+
+
+def atomic_write(path: str, write) -> None:
+    """Call write(tmp_path), then rename onto path, so readers never see a half-written file."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    base, ext = os.path.splitext(os.path.basename(path))
+    tmp = os.path.join(folder, f".{base}.{os.getpid()}.tmp{ext}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+@dataclass
+class Grasps:
+    """B grasps of one hand on one object (object frame, m / rad). Layout of `pose`: README "Grasp vector layout".
+
+    pose: float64 [B, 9 + dof]; energy: float64 [B] total energy (lower is better); terms: name -> float64 [B]
+    per-term energies; penetration_mm: float64 [B] deepest hand-object interpenetration; contact_count: int [B]
+    hand samples within the contact distance; valid: bool [B] passed the final check; pregrasp / squeeze:
+    [B, 9 + dof] approach and closing targets for simulation and execution (None when not computed).
+    """
+
+    hand_name: str
+    dof_names: tuple
+    pose: np.ndarray
+    energy: np.ndarray | None = None
+    terms: dict = field(default_factory=dict)
+    penetration_mm: np.ndarray | None = None
+    contact_count: np.ndarray | None = None
+    valid: np.ndarray | None = None
+    pregrasp: np.ndarray | None = None
+    squeeze: np.ndarray | None = None
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.pose = np.atleast_2d(np.asarray(self.pose, dtype=np.float64))
+        B, D = self.pose.shape
+        if D != 9 + len(self.dof_names):
+            raise GraspFileError(f"grasp poses have {D} columns; hand '{self.hand_name}' with {len(self.dof_names)} "
+                                 f"joints needs {9 + len(self.dof_names)}")
+        for key in ("energy", "penetration_mm", "contact_count", "valid"):
+            v = getattr(self, key)
+            if v is not None and len(v) != B:
+                raise GraspFileError(f"'{key}' has {len(v)} entries for {B} grasps")
+
+    def __len__(self) -> int:
+        return len(self.pose)
+
+    @property
+    def translation(self) -> np.ndarray:
+        return self.pose[:, :3]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        from .rotations import r6_to_matrix
+
+        return r6_to_matrix(self.pose[:, 3:9])
+
+    @property
+    def joints(self) -> np.ndarray:
+        return self.pose[:, 9:]
+
+    def subset(self, index) -> "Grasps":
+        """The grasps picked by an index array or boolean mask, same metadata."""
+        def pick(a):
+            return None if a is None else np.asarray(a)[index]
+
+        return Grasps(self.hand_name, self.dof_names, self.pose[index], pick(self.energy),
+                      {k: pick(v) for k, v in self.terms.items()}, pick(self.penetration_mm),
+                      pick(self.contact_count), pick(self.valid), pick(self.pregrasp), pick(self.squeeze),
+                      dict(self.metadata))
+
+    def valid_only(self) -> "Grasps":
+        return self if self.valid is None else self.subset(np.flatnonzero(self.valid))
+
+    def sorted(self) -> "Grasps":
+        """Valid grasps first, each group by ascending energy."""
+        if self.energy is None:
+            return self
+        key = self.energy if self.valid is None else np.where(self.valid, 0, 1) * 1e30 + np.nan_to_num(self.energy, nan=1e29)
+        return self.subset(np.argsort(key, kind="stable"))
+
+    def save(self, path: str) -> None:
+        """Write `path` (.npz) atomically: arrays plus a JSON `metadata` entry."""
+        arrays = {"pose": self.pose}
+        for key in ("energy", "penetration_mm", "contact_count", "valid", "pregrasp", "squeeze"):
+            if getattr(self, key) is not None:
+                arrays[key] = np.asarray(getattr(self, key))
+        for k, v in self.terms.items():
+            arrays[f"term_{k}"] = np.asarray(v)
+        meta = {"format_version": FORMAT_VERSION, "hand_name": self.hand_name, "dof_names": list(self.dof_names),
+                **self.metadata}
+        arrays["metadata"] = np.array(json.dumps(meta, default=_json_default))
+
+        def write(tmp):
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, **arrays)
+
+        atomic_write(path, write)
+
+    @staticmethod
+    def load(path: str, hand=None) -> "Grasps":
+        """Read a file written by `save`; with `hand`, check it belongs to that hand (name and joints)."""
+        path = os.fspath(path)
+        if not os.path.isfile(path):
+            raise GraspFileError(f"grasp file not found: {path}")
+        try:
+            data = np.load(path, allow_pickle=False)
+            meta = json.loads(str(data["metadata"]))
+            pose = data["pose"]
+        except Exception as e:
+            raise GraspFileError(f"{path}: not a warpgrasp grasp file ({e})") from e
+        dof_names = tuple(meta.get("dof_names", ()))
+        if hand is not None:
+            if pose.ndim != 2 or pose.shape[1] != hand.pose_size:
+                raise GraspFileError(f"{path}: grasps have {pose.shape[-1]} columns, hand '{hand.name}' needs "
+                                     f"{hand.pose_size}; the file is for hand '{meta.get('hand_name')}'")
+            if dof_names and dof_names != tuple(hand.dof_names):
+                raise GraspFileError(f"{path}: joint names differ from hand '{hand.name}' "
+                                     f"(file is for '{meta.get('hand_name')}')")
+            dof_names = tuple(hand.dof_names)
+        get = (lambda k: data[k] if k in data.files else None)
+        terms = {k[5:]: data[k] for k in data.files if k.startswith("term_")}
+        rest = {k: v for k, v in meta.items() if k not in ("hand_name", "dof_names", "format_version")}
+        return Grasps(meta.get("hand_name", ""), dof_names, pose, get("energy"), terms, get("penetration_mm"),
+                      get("contact_count"), get("valid"), get("pregrasp"), get("squeeze"), rest)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if isinstance(o, tuple):
+        return list(o)
+    return str(o)

@@ -1,0 +1,226 @@
+"""Build a HandModel: description + spec -> surface / collision samples -> Warp arrays on a device."""
+
+from __future__ import annotations
+
+import os
+import numpy as np
+import warp as wp
+
+from .errors import HandDescriptionError, HandSpecError
+from .hand_description import HandDescription, read_description
+from .hand_geometry import link_fk_numpy, shape_mesh, shape_sdf_numpy
+from .hand_spec import build_spec, find_spec_file, read_spec, warn_inferred
+from .sampling import sample_surface_fps
+from .types import HandModel
+
+__all__ = ["load_hand", "list_hands", "hands_dir", "resolve_device"]
+
+SHAPE_TYPE = {"box": 0, "sphere": 1, "capsule": 2, "cylinder": 3, "mesh": 4}
+JOINT_TYPE = {"fixed": 0, "revolute": 1, "continuous": 1, "prismatic": 2}
+
+
+def hands_dir() -> str:
+    """Folder of the shipped hands (package data when installed, ../hands in a source checkout)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    for cand in (os.path.join(here, "hands"), os.path.join(os.path.dirname(here), "hands")):
+        if os.path.isdir(cand):
+            return cand
+    raise HandDescriptionError(f"shipped hands folder not found next to {here}; reinstall warpgrasp")
+
+
+def list_hands() -> list[str]:
+    """Names of the shipped hands, sorted."""
+    root = hands_dir()
+    return sorted(d for d in os.listdir(root) if os.path.isfile(os.path.join(root, d, "spec.yaml")))
+
+
+def resolve_device(device=None) -> str:
+    """Warp device name; None -> Warp's default (the first CUDA device if there is one, else CPU)."""
+    try:
+        return str(wp.get_device(device))
+    except Exception as e:
+        raise ValueError(f"unknown or unavailable Warp device {device!r}: {e}") from e
+
+
+def _find_description(name_or_path: str):
+    """(description path, spec path or None) for a shipped hand name, a folder, a spec.yaml or a URDF / MJCF."""
+    p = os.fspath(name_or_path)
+    if os.sep not in p and not os.path.exists(p) and not p.endswith((".urdf", ".xml", ".yaml", ".mjcf")):
+        folder = os.path.join(hands_dir(), p)
+        if not os.path.isdir(folder):
+            raise HandDescriptionError(f"unknown hand '{p}'; shipped hands: {', '.join(list_hands())}; "
+                                       "or pass the path of a URDF / MJCF file")
+        p = folder
+    if os.path.isdir(p):
+        spec_path = os.path.join(p, "spec.yaml")
+        if os.path.isfile(spec_path):
+            return None, spec_path
+        found = [f for f in sorted(os.listdir(p)) if f.endswith((".urdf", ".xml"))]
+        if not found:
+            raise HandDescriptionError(f"folder {p} holds no spec.yaml, .urdf or .xml")
+        return os.path.join(p, found[0]), None
+    if p.endswith(".yaml"):
+        if not os.path.isfile(p):
+            raise HandSpecError(f"hand spec file not found: {p}")
+        return None, p
+    if not os.path.isfile(p):
+        raise HandDescriptionError(f"hand description file not found: {p}")
+    return p, find_spec_file(p)
+
+
+def load_hand(name_or_path, spec=None, device=None) -> HandModel:
+    """Load a shipped hand by name ("barrett"), or a URDF / MJCF file, or a folder / spec.yaml.
+
+    spec: optional path of a spec.yaml or a dict with spec keys, overriding the one found beside the file.
+    Without any spec the fields are inferred and a warning says which (see README, "Hand spec").
+    device: Warp device; None picks Warp's default.
+    """
+    device = resolve_device(device)
+    desc_path, spec_path = _find_description(name_or_path)
+    raw = {}
+    if spec_path is not None:
+        raw = read_spec(spec_path)
+    if isinstance(spec, (str, os.PathLike)):
+        spec_path, raw = os.fspath(spec), read_spec(os.fspath(spec))
+    elif isinstance(spec, dict):
+        raw = {**raw, **spec}
+    elif spec is not None:
+        raise HandSpecError(f"spec must be a path or a dict, got {type(spec).__name__}")
+    if desc_path is None:
+        if "description" not in raw:
+            raise HandSpecError(f"{spec_path}: no 'description' key naming the URDF / MJCF file")
+        desc_path = os.path.join(os.path.dirname(os.path.abspath(spec_path)), raw["description"])
+    desc = read_description(desc_path)
+    return _build(desc, raw, spec_path or desc.path, device)
+
+
+def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandModel:
+    dof_joints = [j for j in desc.joints if j.kind != "fixed" and j.mimic is None]
+    dof_names = tuple(j.name for j in dof_joints)
+    lower = np.array([j.lower for j in dof_joints], dtype=np.float64)
+    upper = np.array([j.upper for j in dof_joints], dtype=np.float64)
+    spec = build_spec(raw, desc, list(dof_names), lower, upper, source)
+    warn_inferred(spec)
+    link_index = {n: i for i, n in enumerate(desc.link_names)}
+    by_name = {j.name: j for j in desc.joints}
+
+    # joints: leader dof index and composed mimic scale / offset
+    j_dof, j_scale, j_offset = [], [], []
+    for j in desc.joints:
+        if j.kind == "fixed":
+            j_dof.append(-1), j_scale.append(0.0), j_offset.append(0.0)
+            continue
+        scale, offset, leader = 1.0, 0.0, j.name
+        while by_name[leader].mimic is not None:
+            lname, m, o = by_name[leader].mimic
+            scale, offset, leader = scale * m, scale * o + offset, lname
+        j_dof.append(dof_names.index(leader)), j_scale.append(scale), j_offset.append(offset)
+
+    rng = np.random.default_rng(12345)  # samples are part of the model: fixed seed, same hand every load
+    contact_ids = sorted(link_index[n] for n in spec.contact_links)
+    links_with_shapes = sorted({s.link for s in desc.shapes})
+    surface = _sample_links(desc, contact_ids, spec.surface_samples_per_link, rng)
+    collision = _sample_links(desc, links_with_shapes, spec.collision_samples_per_link, rng)
+    if len(surface[0]) == 0:
+        raise HandSpecError(f"{source}: none of the contact_links {list(spec.contact_links)} has collision geometry, "
+                            "so there are no surface points to plan with")
+
+    shape_mesh_ids, keep = [], []
+    for s in desc.shapes:
+        if s.kind == "mesh":
+            m = wp.Mesh(points=wp.array(s.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+                        indices=wp.array(s.faces.astype(np.int32).ravel(), dtype=int, device=device),
+                        support_winding_number=True)
+            keep.append(m)
+            shape_mesh_ids.append(m.id)
+        else:
+            shape_mesh_ids.append(0)
+
+    def arr(values, dtype):
+        a = np.asarray(values)
+        if dtype is wp.mat33:
+            a = a.reshape(-1, 3, 3)
+        elif dtype is wp.vec3:
+            a = a.reshape(-1, 3)
+        return wp.array(a.astype(np.uint64 if dtype is wp.uint64 else (np.int32 if dtype is int else np.float32)),
+                        dtype=dtype, device=device)
+
+    inner = _inner_facing(desc, dof_names, np.array([spec.closed_pose[n] for n in dof_names]), surface)
+    bound = [np.linalg.norm(shape_mesh(s)[0] - s.xform[:3, 3], axis=1).max() for s in desc.shapes]
+    open_q = np.array([spec.open_pose[n] for n in dof_names])
+    closed_q = np.array([spec.closed_pose[n] for n in dof_names])
+    return HandModel(
+        name=spec.name, description_path=desc.path, spec=spec, device=device, description=desc,
+        link_names=tuple(desc.link_names), link_parent=desc.link_parent,
+        joint_names=tuple(j.name for j in desc.joints), dof_names=dof_names, dof_lower=lower, dof_upper=upper,
+        open_q=open_q, closed_q=closed_q, palm_link=link_index[spec.palm_link],
+        approach_axis=np.asarray(spec.approach_axis, dtype=np.float64),
+        joint_parent=arr([j.parent for j in desc.joints], int),
+        joint_type=arr([JOINT_TYPE[j.kind] for j in desc.joints], int),
+        joint_dof=arr(j_dof, int), joint_scale=arr(j_scale, float), joint_offset=arr(j_offset, float),
+        joint_axis=arr([j.axis for j in desc.joints], wp.vec3),
+        joint_origin_rot=arr([j.origin[:3, :3] for j in desc.joints], wp.mat33),
+        joint_origin_pos=arr([j.origin[:3, 3] for j in desc.joints], wp.vec3),
+        joint_post_rot=arr([j.post[:3, :3] for j in desc.joints], wp.mat33),
+        joint_post_pos=arr([j.post[:3, 3] for j in desc.joints], wp.vec3),
+        surface_link=arr(surface[0], int), surface_local=arr(surface[1], wp.vec3),
+        surface_normal_local=arr(surface[2], wp.vec3), surface_inner=arr(inner, float),
+        collision_link=arr(collision[0], int), collision_local=arr(collision[1], wp.vec3),
+        collision_normal_local=arr(collision[2], wp.vec3),
+        shape_link=arr([s.link for s in desc.shapes], int),
+        shape_type=arr([SHAPE_TYPE[s.kind] for s in desc.shapes], int),
+        shape_rot=arr([s.xform[:3, :3] for s in desc.shapes], wp.mat33),
+        shape_pos=arr([s.xform[:3, 3] for s in desc.shapes], wp.vec3),
+        shape_size=arr([s.size for s in desc.shapes], wp.vec3),
+        shape_mesh=arr(shape_mesh_ids, wp.uint64),
+        shape_bound_radius=arr(bound, float),
+        _keep_alive=tuple(keep),
+    )
+
+
+def _inner_facing(desc: HandDescription, dof_names, closed_q, surface) -> np.ndarray:
+    """1.0 for surface samples on the grasping side of the hand, else 0.0.
+
+    At the closed pose the grasping side faces the middle of the closed hand (the centroid of the contact
+    samples): a sample is inner when its normal points toward that centroid. Point-to-plane matching uses only
+    inner samples, so the backs of the fingers are not pulled onto the object.
+    """
+    R, t = link_fk_numpy(desc, dof_names, closed_q)
+    link, pts, nrm = surface
+    world = np.einsum("pij,pj->pi", R[link], pts) + t[link]
+    world_n = np.einsum("pij,pj->pi", R[link], nrm)
+    centre = world.mean(axis=0)
+    return (np.sum(world_n * (centre - world), axis=1) > 0).astype(np.float64)
+
+
+def _sample_links(desc: HandDescription, link_ids, per_link: int, rng):
+    """Surface samples on each link's shapes: (link [P], points [P, 3], normals [P, 3]), link frame.
+
+    Points buried inside another shape of the same link are dropped before FPS, so samples lie on the link's
+    outer surface and their normals point outward.
+    """
+    links, pts, nrms = [], [], []
+    for li in link_ids:
+        shapes = [s for s in desc.shapes if s.link == li]
+        if not shapes:
+            continue
+        meshes = [shape_mesh(s) for s in shapes]
+        verts = np.concatenate([m[0] for m in meshes])
+        offsets = np.cumsum([0] + [len(m[0]) for m in meshes[:-1]])
+        faces = np.concatenate([m[1] + o for m, o in zip(meshes, offsets)])
+        primitives = [s for s in shapes if s.kind != "mesh"]
+
+        def keep(p, n, primitives=primitives):
+            # a point nudged outward that lands inside another shape is buried (overlapping or touching shapes)
+            if len(primitives) < 2:
+                return np.ones(len(p), dtype=bool)
+            out = p + 5e-4 * n
+            return np.all(np.stack([shape_sdf_numpy(s, out) >= 0.0 for s in primitives]), axis=0)
+
+        p, n = sample_surface_fps(verts, faces, per_link, rng, keep=keep)
+        links.append(np.full(len(p), li))
+        pts.append(p)
+        nrms.append(n)
+    if not links:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(links), np.concatenate(pts), np.concatenate(nrms)

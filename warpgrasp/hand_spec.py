@@ -1,0 +1,200 @@
+"""spec.yaml: the facts about a hand that a URDF / MJCF does not say (schema in README, "Hand spec").
+
+When a description has no spec, `infer_spec` guesses every field from the kinematics and reports what it chose.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import HandSpecError
+
+__all__ = ["HandSpec", "read_spec", "infer_spec", "SPEC_KEYS"]
+
+SPEC_KEYS = {
+    "description", "palm_link", "approach_axis", "palm_offset", "open_pose", "closed_pose", "contact_links",
+    "surface_samples_per_link", "collision_samples_per_link", "collision_exceptions", "barrier", "name",
+}
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """Hand facts for planning. Lengths in m, angles in rad, frames named by link."""
+
+    description: str  # path of the URDF / MJCF, absolute after loading
+    palm_link: str
+    approach_axis: tuple  # (3,) unit vector in the palm frame, from the palm toward a held object
+    palm_offset: tuple  # (min, max) m: seed distance of the palm origin from the object surface
+    open_pose: dict  # independent joint name -> value, a wide-open hand
+    closed_pose: dict  # independent joint name -> value, fingers closed
+    contact_links: tuple  # links whose surface samples enter contact energies and contact maps
+    surface_samples_per_link: int = 32
+    collision_samples_per_link: int = 64
+    collision_exceptions: tuple = ()  # ((link_a, link_b), ...) pairs exempt from self-collision
+    object_threshold: float = 0.005  # m, d_hat of the hand-object collision barrier
+    self_threshold: float = 0.002  # m, d_hat of the finger self-collision barrier
+    name: str = ""
+    inferred: tuple = field(default=())  # names of fields that were guessed, not read
+
+
+def read_spec(path: str) -> dict:
+    """Parse spec.yaml into a plain dict (unknown keys refused, so typos do not pass silently)."""
+    import yaml
+
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+    except yaml.YAMLError as e:
+        raise HandSpecError(f"{path}: not valid YAML: {e}") from e
+    if not isinstance(data, dict):
+        raise HandSpecError(f"{path}: a hand spec must be a mapping of keys, got {type(data).__name__}")
+    unknown = set(data) - SPEC_KEYS
+    if unknown:
+        raise HandSpecError(f"{path}: unknown keys {sorted(unknown)}; allowed: {sorted(SPEC_KEYS)}")
+    return data
+
+
+def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpec:
+    """Validate a raw spec dict against the hand description; fill gaps with inferred values."""
+    guess = infer_spec(desc, dof_names, lower, upper)
+    inferred = []
+
+    def get(key):
+        if key in raw and raw[key] is not None:
+            return raw[key]
+        inferred.append(key)
+        return getattr(guess, key)
+
+    links = set(desc.link_names)
+    palm = get("palm_link")
+    if palm not in links:
+        raise HandSpecError(f"{source}: palm_link '{palm}' is not a link of {desc.path}")
+    axis = np.asarray(get("approach_axis"), dtype=np.float64)
+    if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+        raise HandSpecError(f"{source}: approach_axis must be 3 finite numbers, not all zero; got {axis.tolist()}")
+    axis = axis / np.linalg.norm(axis)
+    offset = tuple(float(v) for v in get("palm_offset"))
+    if len(offset) != 2 or not (0 <= offset[0] <= offset[1]):
+        raise HandSpecError(f"{source}: palm_offset must be [min, max] with 0 <= min <= max; got {list(offset)}")
+    poses = {}
+    for key in ("open_pose", "closed_pose"):
+        pose = dict(get(key))
+        for jn, v in pose.items():
+            if jn not in dof_names:
+                raise HandSpecError(f"{source}: {key} names joint '{jn}', which is not an independent joint of the hand "
+                                    f"(independent joints: {list(dof_names)})")
+            i = dof_names.index(jn)
+            if not (lower[i] - 1e-9 <= float(v) <= upper[i] + 1e-9):
+                raise HandSpecError(f"{source}: {key}['{jn}'] = {v} is outside the joint limits [{lower[i]}, {upper[i]}]")
+        for jn in dof_names:  # joints not listed take the inferred value
+            pose.setdefault(jn, getattr(guess, key)[jn])
+        poses[key] = {k: float(v) for k, v in pose.items()}
+    contact = tuple(get("contact_links"))
+    for ln in contact:
+        if ln not in links:
+            raise HandSpecError(f"{source}: contact_links names '{ln}', which is not a link of {desc.path}")
+    exceptions = tuple(tuple(p) for p in (raw.get("collision_exceptions") or ()))
+    for pair in exceptions:
+        if len(pair) != 2 or any(ln not in links for ln in pair):
+            raise HandSpecError(f"{source}: collision_exceptions entry {list(pair)} must be two existing link names")
+    barrier = dict(raw.get("barrier") or {})
+    unknown = set(barrier) - {"object_threshold", "self_threshold"}
+    if unknown:
+        raise HandSpecError(f"{source}: barrier has unknown keys {sorted(unknown)}")
+    counts = {}
+    for key in ("surface_samples_per_link", "collision_samples_per_link"):
+        n = int(raw.get(key, getattr(HandSpec, key)))
+        if not 1 <= n <= 4096:
+            raise HandSpecError(f"{source}: {key} must be between 1 and 4096; got {n}")
+        counts[key] = n
+    return HandSpec(
+        description=desc.path, palm_link=palm, approach_axis=tuple(axis.tolist()), palm_offset=offset,
+        open_pose=poses["open_pose"], closed_pose=poses["closed_pose"], contact_links=contact,
+        collision_exceptions=exceptions,
+        object_threshold=float(barrier.get("object_threshold", HandSpec.object_threshold)),
+        self_threshold=float(barrier.get("self_threshold", HandSpec.self_threshold)),
+        name=str(raw.get("name") or desc.name), inferred=tuple(inferred), **counts,
+    )
+
+
+def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
+    """Sensible defaults for a hand without spec.yaml, from its kinematics alone.
+
+    palm: lowest common ancestor of the fingertips (leaf links with a moving joint on their chain); approach:
+    from the palm's geometry centre to the fingertip centroid at mid-range; closed: for each joint the limit
+    that brings its fingertips nearest that centroid, open: the other limit (pulled 10% into the range);
+    contact links: every link with geometry below the palm, plus the palm.
+    """
+    from .hand_geometry import link_fk_numpy, shape_centres
+
+    n_links = len(desc.link_names)
+    parent = desc.link_parent
+    moving_child = {j.child for j in desc.joints if j.kind != "fixed"}
+    has_children = {j.parent for j in desc.joints}
+    leaves = [i for i in range(n_links) if i not in has_children]
+
+    def chain(i):
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = parent[i]
+        return out
+
+    tips = [i for i in leaves if any(k in moving_child for k in chain(i))] or leaves
+    common = set(chain(tips[0]))
+    for t in tips[1:]:
+        common &= set(chain(t))
+    palm = max(common, key=lambda i: len(chain(i)))  # deepest common ancestor
+    lo = np.where(np.isfinite(lower), lower, -np.pi)
+    hi = np.where(np.isfinite(upper), upper, np.pi)
+    mid = 0.5 * (lo + hi)
+    R, t = link_fk_numpy(desc, dof_names, mid)
+    centres = shape_centres(desc, R, t)
+    palm_centre = centres.get(palm, t[palm])
+    tip_centroid = np.mean([centres.get(i, t[i]) for i in tips], axis=0)
+    d = tip_centroid - palm_centre
+    if np.linalg.norm(d) < 1e-6:
+        d = np.array([0.0, 0.0, 1.0])
+    approach = R[palm].T @ (d / np.linalg.norm(d))
+    extent = max(np.ptp(t, axis=0).max(), 0.05)
+    closed, opened = {}, {}
+    target = palm_centre + 0.5 * extent * (R[palm] @ approach)
+    for i, jn in enumerate(dof_names):
+        scores = []
+        for v in (lo[i], hi[i]):
+            q = mid.copy()
+            q[i] = v
+            Rv, tv = link_fk_numpy(desc, dof_names, q)
+            scores.append(np.mean([np.linalg.norm(tv[k] - target) for k in tips]))
+        c = lo[i] if scores[0] <= scores[1] else hi[i]
+        o = hi[i] if c == lo[i] else lo[i]
+        closed[jn] = float(c)
+        opened[jn] = float(o + 0.1 * (c - o))
+    below_palm = [i for i in range(n_links) if palm in chain(i)]
+    with_geometry = {s.link for s in desc.shapes}
+    contact = tuple(desc.link_names[i] for i in below_palm if i in with_geometry)
+    return HandSpec(
+        description=desc.path, palm_link=desc.link_names[palm], approach_axis=tuple(approach.tolist()),
+        palm_offset=(0.02, float(0.02 + 0.6 * extent)), open_pose=opened, closed_pose=closed,
+        contact_links=contact, name=desc.name,
+    )
+
+
+def find_spec_file(description_path: str) -> str | None:
+    """spec.yaml beside the description, if there is one."""
+    candidate = os.path.join(os.path.dirname(description_path), "spec.yaml")
+    return candidate if os.path.isfile(candidate) else None
+
+
+def warn_inferred(spec: HandSpec) -> None:
+    if spec.inferred:
+        warnings.warn(
+            f"hand '{spec.name}': no value given for {list(spec.inferred)}; inferred palm_link={spec.palm_link}, "
+            f"approach_axis={np.round(spec.approach_axis, 3).tolist()}, palm_offset={np.round(spec.palm_offset, 3).tolist()}, "
+            f"{len(spec.contact_links)} contact links. Write a spec.yaml beside the description to set them.",
+            stacklevel=3,
+        )

@@ -1,0 +1,84 @@
+"""PlanOptions: every weight, threshold, step size and count of the DiPGrasp planner, defaults from the paper
+where it gives them (energy weights, 20 x 10 re-matching schedule, 4 force-closure contacts from the nearest 20%,
+joint barrier margin 20% of the range) and from tuning on shipped hands and objects otherwise."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+
+from .errors import OptionsError
+
+__all__ = ["PlanOptions"]
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    # energy weights (DiPGrasp: E_p 2.0, E_n 1e-3, E_fc 0.1, joint barrier 2.0)
+    weight_point_plane: float = 2.0
+    weight_normal: float = 1e-3
+    weight_force_closure: float = 0.1
+    weight_joint_limit: float = 2.0
+    weight_collision: float = 100.0  # hand -> object and object -> hand barriers (scale of metres^2 terms)
+    weight_self_collision: float = 10.0  # 0 turns the finger self-collision term off
+    # schedule: nearest points re-matched every `inner_steps` (paper: 20 outer x 10 inner)
+    outer_steps: int = 20
+    inner_steps: int = 10
+    # Adam per group, step decay and gradient clipping
+    lr_translation: float = 0.004  # m per step (Adam steps are about lr in size)
+    lr_rotation: float = 0.03  # r6 units (~rad) per step
+    lr_joint: float = 0.06  # rad (or m x joint scale) per step
+    beta1: float = 0.9
+    beta2: float = 0.999
+    adam_eps: float = 1e-8
+    grad_clip: float = 1e3
+    lr_decay: float = 0.995  # learning rates times decay^step
+    # matching and contacts
+    match_max_distance: float = 0.2  # m: farther hand points are not matched (weight 0)
+    barrier_object_points: int = 512  # object samples in the object -> hand barrier during the search (all 2048 in the check)
+    fc_contacts: int = 4  # force-closure contact points per grasp (paper: 4)
+    fc_nearest_fraction: float = 0.2  # picked by FPS among the nearest 20% of the hand points (paper)
+    joint_margin_fraction: float = 0.2  # joint barrier active within 20% of the range of each limit (paper)
+    # seeds
+    seed_tilt_deg: float = 10.0  # random tilt of the approach axis away from the surface normal
+    seed_retries: int = 4  # rounds of re-seeding colliding seeds farther out
+    # final check
+    contact_distance: float = 0.005  # m: a link touches the object within this distance
+    max_penetration_mm: float = 1.0  # valid grasps penetrate at most this much (hand <-> object)
+    max_self_penetration_mm: float = 2.0
+    min_contact_links: int = 2
+    max_force_closure: float = 0.6  # valid grasps have ||G c|| at most this (4 unit normals: 0 is ideal)
+    # squeeze / pre-grasp outputs
+    squeeze_fraction: float = 0.15  # squeeze target: joints this fraction of the way toward the closed pose
+    pregrasp_backoff: float = 0.05  # m: pre-grasp wrist backed off along the approach axis
+    pregrasp_open_fraction: float = 0.5  # pre-grasp joints this fraction of the way toward the open pose
+    # batching
+    memory_budget_mb: float = 1024.0  # planner working memory per chunk; larger batches run in chunks
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, (int, float)) or v != v:
+                raise OptionsError(f"PlanOptions.{f.name} must be a number, got {v!r}")
+        positive = ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint", "fc_contacts",
+                    "match_max_distance", "contact_distance", "barrier_object_points", "memory_budget_mb", "grad_clip"]
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise OptionsError(f"PlanOptions.{name} must be > 0, got {getattr(self, name)}")
+        for name in ["fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction", "pregrasp_open_fraction"]:
+            if not 0 <= getattr(self, name) <= 1:
+                raise OptionsError(f"PlanOptions.{name} must be within [0, 1], got {getattr(self, name)}")
+        if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
+            raise OptionsError("PlanOptions: beta1, beta2 must be in (0, 1) and lr_decay in (0, 1]")
+
+    @property
+    def total_steps(self) -> int:
+        return self.outer_steps * self.inner_steps
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def replace(self, **changes) -> "PlanOptions":
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise OptionsError(f"unknown PlanOptions fields {sorted(unknown)}")
+        return replace(self, **changes)

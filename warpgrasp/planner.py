@@ -1,0 +1,477 @@
+"""DiPGrasp planner: seeds -> batched local search (Adam on all poses at once, in Warp) -> final check.
+
+One chunk of B grasps lives in a `_Batch` of device buffers. Each step records FK + energies on a wp.Tape,
+runs backward and an Adam step, with no host round trip; on CUDA the step is captured once as a graph.
+Nearest object points are re-matched every `inner_steps` steps (paper: 20 x 10).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import warp as wp
+
+from .errors import OptionsError
+from .grasps import Grasps
+from .hand_model import resolve_device
+from .kernels import checks, energies, matching, optim
+from .kernels.kinematics import forward_kinematics_kernel, transform_points_kernel
+from .kinematics import check_pose
+from .object_model import _make
+from .options import PlanOptions
+from .rotations import r6_to_matrix
+from .seeds import palm_in_root, seed_poses
+from .types import HandModel, ObjectModel
+
+__all__ = ["plan", "optimize", "final_check", "evaluate_energy", "self_collision_mask", "memory_per_pose",
+           "search_object", "warmup", "TERMS"]
+
+TERMS = ("point_plane", "normal", "force_closure", "collision_hand", "collision_object", "joint_limit",
+         "self_collision")
+SEARCH_MESH_FACES = 4000  # the search runs on a decimated copy of larger meshes; the final check on the full mesh
+
+
+def self_collision_mask(hand: HandModel) -> np.ndarray:
+    """int [L, L]: 1 where link a's collision samples are checked against link b's shapes.
+
+    Exempt: links welded by fixed joints (one rigid body), bodies joined by a moving joint, their direct
+    siblings at the same parent body (finger bases sharing a palm), and the spec's collision_exceptions.
+    """
+    desc = hand.description
+    L = hand.link_count
+    body = np.arange(L)
+    for j in desc.joints:  # joints are topological: parents are resolved first
+        if j.kind == "fixed":
+            body[j.child] = body[j.parent]
+    parent_body = np.full(L, -1)
+    for j in desc.joints:
+        if j.kind != "fixed":
+            parent_body[j.child] = body[j.parent]
+    for li in range(L):
+        if parent_body[li] < 0 and body[li] != li:
+            parent_body[li] = parent_body[body[li]]
+    has_geom = np.zeros(L, dtype=bool)
+    has_geom[[s.link for s in desc.shapes]] = True
+    mask = np.zeros((L, L), dtype=np.int32)
+    for a in range(L):
+        for b in range(L):
+            ba, bb = body[a], body[b]
+            if not (has_geom[a] and has_geom[b]) or ba == bb:
+                continue
+            pa, pb = parent_body[ba], parent_body[bb]
+            if pa == bb or pb == ba or (pa == pb and pa >= 0):
+                continue
+            mask[a, b] = 1
+    index = {n: i for i, n in enumerate(hand.link_names)}
+    for la, lb in hand.spec.collision_exceptions:
+        mask[index[la], index[lb]] = mask[index[lb], index[la]] = 0
+    return mask
+
+
+_search_cache: dict = {}
+
+
+def search_object(obj: ObjectModel, max_faces: int = SEARCH_MESH_FACES) -> ObjectModel:
+    """A decimated copy of a large mesh for the search loop (closest-point cost grows with the mesh); small
+    meshes and clouds are returned as they are. Cached per object."""
+    if obj.is_cloud or len(obj.faces) <= max_faces:
+        return obj
+    key = (id(obj), max_faces)
+    if key not in _search_cache:
+        import trimesh
+
+        try:
+            mesh = trimesh.Trimesh(obj.vertices, obj.faces, process=False).simplify_quadric_decimation(
+                face_count=max_faces)
+        except Exception as e:  # fast-simplification missing or failed: search on the full mesh
+            warnings.warn(f"mesh decimation unavailable ({e}); searching on the full {len(obj.faces)}-face mesh")
+            return obj
+        pts, nrm = obj.numpy_surface()
+        _search_cache.clear()  # keep one: objects are usually planned one after another
+        _search_cache[key] = (obj, _make(obj.name + "_search", obj.device, mesh.vertices, mesh.faces,
+                                         ObjectModel.SIGN_WINDING, pts, nrm, obj.volume, obj.mass / max(obj.volume, 1e-12),
+                                         obj.center_of_mass, obj.inertia, obj.scale, obj.source, False, False, ()))
+    return _search_cache[key][1]
+
+
+def memory_per_pose(hand: HandModel, options: PlanOptions | None = None) -> int:
+    """Bytes of device memory one grasp needs during the search (buffers and their gradients)."""
+    L, P, Q, D = hand.link_count, hand.surface_count, hand.collision_count, hand.pose_size
+    K = (options or PlanOptions()).fc_contacts
+    f = 4
+    link = L * (36 + 12) * f * 2
+    surface = P * (12 + 12) * f * 2 + P * (12 + 12 + 4) * f
+    collision = Q * (12 + 12) * f * 2 + Q * (12 + 12 + 4) * f
+    pose = D * f * 4  # pose, grad, m, v
+    return link + surface + collision + pose + K * 4 + len(TERMS) * f * 2 + 24 * f
+
+
+class _Batch:
+    """Device buffers of one chunk of B grasps; `step()` advances all of them by one optimiser step."""
+
+    def __init__(self, hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt: PlanOptions, pair_mask):
+        d = self.device = hand.device
+        self.hand, self.obj, self.opt = hand, obj, opt
+        B, L, P, Q, D = len(pose), hand.link_count, hand.surface_count, hand.collision_count, hand.pose_size
+        self.B = B
+
+        def z(shape, dtype=float, grad=False):
+            return wp.zeros(shape, dtype=dtype, device=d, requires_grad=grad)
+
+        self.pose = wp.array(pose.astype(np.float32), dtype=float, device=d, requires_grad=True)
+        self.m, self.v = z((B, D)), z((B, D))
+        self.link_rot, self.link_pos = z((B, L), wp.mat33, True), z((B, L), wp.vec3, True)
+        self.surf, self.surf_n = z((B, P), wp.vec3, True), z((B, P), wp.vec3, True)
+        self.col, self.col_n = z((B, Q), wp.vec3, True), z((B, Q), wp.vec3, True)
+        self.match_y, self.match_n, self.match_d = z((B, P), wp.vec3), z((B, P), wp.vec3), z((B, P))
+        self.col_c, self.col_cn, self.col_d = z((B, Q), wp.vec3), z((B, Q), wp.vec3), z((B, Q))
+        self.contacts = wp.zeros((B, opt.fc_contacts), dtype=int, device=d)
+        self.wrench = z(B, wp.spatial_vector, True)
+        self.energy = z(B, grad=True)
+        self.ones = wp.ones(B, dtype=float, device=d)
+        self.active = wp.ones(B, dtype=int, device=d)
+        self.counter = wp.zeros(1, dtype=int, device=d)
+        self.pair_mask = wp.array(pair_mask, dtype=int, device=d)
+        lr = np.concatenate([np.full(3, opt.lr_translation), np.full(6, opt.lr_rotation), np.full(hand.dof, opt.lr_joint)])
+        # prismatic joints move metres, not radians: scale their rate by the joint range
+        rng = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
+        lr[9:] = np.minimum(lr[9:], opt.lr_joint * rng / 1.5)
+        lo = np.concatenate([np.full(9, -1e30), np.where(np.isfinite(hand.dof_lower), hand.dof_lower, -1e30)])
+        hi = np.concatenate([np.full(9, 1e30), np.where(np.isfinite(hand.dof_upper), hand.dof_upper, 1e30)])
+        self.lr = wp.array(lr.astype(np.float32), dtype=float, device=d)
+        self.lower = wp.array(lo.astype(np.float32), dtype=float, device=d)
+        self.upper = wp.array(hi.astype(np.float32), dtype=float, device=d)
+        self.dof_lower = wp.array(hand.dof_lower.astype(np.float32), dtype=float, device=d)
+        self.dof_upper = wp.array(hand.dof_upper.astype(np.float32), dtype=float, device=d)
+        self.com = wp.vec3(*obj.center_of_mass.astype(np.float32))
+        self.max_dist = float(max(opt.match_max_distance, 2.0 * obj.extent))
+        # object -> hand barrier on the first FPS samples only (FPS order: a coarser, still even, cover)
+        self.barrier_points = obj.surface_points[: min(obj.surface_count, opt.barrier_object_points)]
+        self.graph = None
+
+    # -- pieces of a step ------------------------------------------------------------------------------------
+    def kinematics(self):
+        h = self.hand
+        wp.launch(forward_kinematics_kernel, dim=self.B, device=self.device,
+                  inputs=[self.pose, h.joint_parent, h.joint_type, h.joint_dof, h.joint_scale, h.joint_offset,
+                          h.joint_axis, h.joint_origin_rot, h.joint_origin_pos, h.joint_post_rot, h.joint_post_pos],
+                  outputs=[self.link_rot, self.link_pos])
+        wp.launch(transform_points_kernel, dim=(self.B, h.surface_count), device=self.device,
+                  inputs=[self.link_rot, self.link_pos, h.surface_link, h.surface_local, h.surface_normal_local],
+                  outputs=[self.surf, self.surf_n])
+        wp.launch(transform_points_kernel, dim=(self.B, h.collision_count), device=self.device,
+                  inputs=[self.link_rot, self.link_pos, h.collision_link, h.collision_local, h.collision_normal_local],
+                  outputs=[self.col, self.col_n])
+
+    def rematch(self):
+        """Nearest object points of the surface samples and the force-closure contacts (off the tape)."""
+        o = self.obj
+        wp.launch(matching.match_points_kernel, dim=(self.B, self.hand.surface_count), device=self.device,
+                  inputs=[o.mesh.id, o.sign_method, self.max_dist, self.surf],
+                  outputs=[self.match_y, self.match_n, self.match_d], record_tape=False)
+        wp.launch(matching.weight_matches_kernel, dim=(self.B, self.hand.surface_count), device=self.device,
+                  inputs=[self.hand.surface_inner], outputs=[self.match_n, self.match_d], record_tape=False)
+        wp.launch(matching.select_contacts_kernel, dim=self.B, device=self.device,
+                  inputs=[self.surf, self.match_d, self.opt.fc_nearest_fraction], outputs=[self.contacts],
+                  record_tape=False)
+
+    def collision_query(self):
+        o = self.obj
+        wp.launch(matching.match_points_kernel, dim=(self.B, self.hand.collision_count), device=self.device,
+                  inputs=[o.mesh.id, o.sign_method, self.max_dist, self.col],
+                  outputs=[self.col_c, self.col_cn, self.col_d], record_tape=False)
+
+    def energies(self, out, weights):
+        """Add every term, each times its weight, into `out` [B]. weights: dict term -> float."""
+        h, o, d, B = self.hand, self.obj, self.device, self.B
+        shapes = [h.shape_link, h.shape_type, h.shape_rot, h.shape_pos, h.shape_size, h.shape_mesh,
+                  h.shape_bound_radius]
+        P, Q, N = h.surface_count, h.collision_count, self.barrier_points.shape[0]
+        wp.launch(energies.point_to_plane_energy_kernel, dim=(B, P), device=d,
+                  inputs=[self.surf, self.match_y, self.match_n, weights["point_plane"]], outputs=[out])
+        wp.launch(energies.normal_alignment_energy_kernel, dim=(B, P), device=d,
+                  inputs=[self.surf_n, self.match_n, weights["normal"]], outputs=[out])
+        self.wrench.zero_()
+        wp.launch(energies.force_closure_wrench_kernel, dim=(B, self.opt.fc_contacts), device=d,
+                  inputs=[self.surf, self.match_n, self.contacts, self.com], outputs=[self.wrench])
+        wp.launch(energies.force_closure_energy_kernel, dim=B, device=d,
+                  inputs=[self.wrench, weights["force_closure"]], outputs=[out])
+        wp.launch(energies.hand_object_barrier_kernel, dim=(B, Q), device=d,
+                  inputs=[self.col, self.col_c, self.col_cn, h.spec.object_threshold, weights["collision_hand"]],
+                  outputs=[out])
+        wp.launch(energies.object_hand_barrier_kernel, dim=(B, N), device=d,
+                  inputs=[self.link_rot, self.link_pos, self.barrier_points, *shapes, h.spec.object_threshold,
+                          weights["collision_object"]], outputs=[out])
+        wp.launch(energies.joint_limit_barrier_kernel, dim=(B, h.dof), device=d,
+                  inputs=[self.pose, self.dof_lower, self.dof_upper, self.opt.joint_margin_fraction,
+                          weights["joint_limit"]], outputs=[out])
+        if weights["self_collision"] > 0:
+            wp.launch(energies.self_collision_barrier_kernel, dim=(B, Q), device=d,
+                      inputs=[self.col, h.collision_link, self.link_rot, self.link_pos, self.pair_mask, *shapes,
+                              h.spec.self_threshold, weights["self_collision"]], outputs=[out])
+
+    def weights(self):
+        o = self.opt
+        return {"point_plane": o.weight_point_plane, "normal": o.weight_normal,
+                "force_closure": o.weight_force_closure, "collision_hand": o.weight_collision,
+                "collision_object": o.weight_collision, "joint_limit": o.weight_joint_limit,
+                "self_collision": o.weight_self_collision}
+
+    def _step_body(self, rematch: bool):
+        tape = wp.Tape()
+        self.energy.zero_()
+        with tape:
+            self.kinematics()
+        if rematch:
+            self.rematch()
+        self.collision_query()
+        with tape:
+            self.energies(self.energy, self.weights())
+        tape.backward(grads={self.energy: self.ones})
+        wp.launch(optim.increment_kernel, dim=1, inputs=[self.counter], device=self.device, record_tape=False)
+        o = self.opt
+        wp.launch(optim.adam_step_kernel, dim=(self.B, self.hand.pose_size), device=self.device,
+                  inputs=[self.pose.grad, self.lr, self.lower, self.upper, self.active, self.counter, o.beta1,
+                          o.beta2, o.adam_eps, o.grad_clip, o.lr_decay], outputs=[self.pose, self.m, self.v])
+        wp.launch(optim.orthonormalize_r6_kernel, dim=self.B, inputs=[self.pose], device=self.device)
+        tape.zero()
+
+    def step(self, rematch: bool):
+        """One optimiser step; on CUDA the two step variants are captured as graphs once and replayed."""
+        if not wp.get_device(self.device).is_cuda:
+            self._step_body(rematch)
+            return
+        if self.graph is None:
+            self.graph = {}
+        if rematch not in self.graph:
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._step_body(rematch)
+            self.graph[rematch] = cap.graph
+        wp.capture_launch(self.graph[rematch])
+
+    def run(self, steps: int, inner: int, progress=None):
+        for k in range(steps):
+            self.step(rematch=(k % inner == 0))
+            if progress is not None:
+                progress(1)
+
+    def term_values(self) -> dict:
+        """Unweighted value of every term at the current poses (re-matched), numpy [B] each."""
+        with wp.ScopedDevice(self.device):
+            self.kinematics()
+            self.rematch()
+            self.collision_query()
+            out = {}
+            for name in TERMS:
+                arr = wp.zeros(self.B, dtype=float, device=self.device)
+                self.energies(arr, {t: (1.0 if t == name else 0.0) for t in TERMS})
+                out[name] = arr.numpy().astype(np.float64)
+        return out
+
+
+def _chunks(total: int, per_chunk: int):
+    for start in range(0, total, per_chunk):
+        yield start, min(total, start + per_chunk)
+
+
+def _chunk_size(hand, opt, device) -> int:
+    per = memory_per_pose(hand, opt)
+    budget = opt.memory_budget_mb * 2**20
+    dev = wp.get_device(device)
+    if dev.is_cuda:
+        budget = min(budget, 0.5 * dev.free_memory)
+    return max(1, int(budget // per))
+
+
+def optimize(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanOptions | None = None,
+             steps: int | None = None, progress: bool | str = False) -> np.ndarray:
+    """Run the batched local search from grasp vectors pose [B, 9 + dof]; returns the optimised poses.
+
+    steps: total steps (default outer_steps x inner_steps); re-matching every inner_steps.
+    """
+    opt = options or PlanOptions()
+    pose = check_pose(hand, pose)
+    _check_devices(hand, obj)
+    steps = opt.total_steps if steps is None else int(steps)
+    search = search_object(obj)
+    mask = self_collision_mask(hand)
+    per_chunk = _chunk_size(hand, opt, hand.device)
+    out = np.empty_like(pose)
+    bar = _progress(progress, len(pose) * steps, "optimising")
+    for a, b in _chunks(len(pose), per_chunk):
+        batch = _Batch(hand, search, pose[a:b], opt, mask)
+        batch.run(steps, opt.inner_steps, (lambda n, m=b - a: bar.update(n * m)) if bar else None)
+        out[a:b] = batch.pose.numpy()
+    if bar:
+        bar.close()
+    return out
+
+
+def _progress(progress, total, desc):
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc if progress is True else str(progress), unit="step", unit_scale=True,
+                leave=False, mininterval=0.5)
+
+
+def _check_devices(hand, obj):
+    if hand.device != obj.device:
+        raise OptionsError(f"hand is on '{hand.device}' but object on '{obj.device}'; load both on one device")
+
+
+def evaluate_energy(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanOptions | None = None):
+    """(total energy [B], per-term unweighted values {name: [B]}) at the given poses, full mesh."""
+    opt = options or PlanOptions()
+    pose = check_pose(hand, pose)
+    _check_devices(hand, obj)
+    mask = self_collision_mask(hand)
+    weights = _Batch.weights(type("W", (), {"opt": opt})())
+    totals, terms = [], {t: [] for t in TERMS}
+    for a, b in _chunks(len(pose), _chunk_size(hand, opt, hand.device)):
+        batch = _Batch(hand, obj, pose[a:b], opt, mask)
+        vals = batch.term_values()
+        totals.append(sum(weights[t] * vals[t] for t in TERMS))
+        for t in TERMS:
+            terms[t].append(vals[t])
+    return np.concatenate(totals), {t: np.concatenate(v) for t, v in terms.items()}
+
+
+def final_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanOptions | None = None) -> dict:
+    """Penetration (mm), self-penetration (mm) and links in contact of each grasp, on the full object mesh.
+
+    Returns numpy arrays [B]: penetration_mm (deepest of hand-in-object and object-in-hand), self_penetration_mm,
+    contact_count (links with a surface sample within contact_distance).
+    """
+    opt = options or PlanOptions()
+    pose = check_pose(hand, pose)
+    _check_devices(hand, obj)
+    d = hand.device
+    mask = wp.array(self_collision_mask(hand), dtype=int, device=d)
+    shapes = [hand.shape_link, hand.shape_type, hand.shape_rot, hand.shape_pos, hand.shape_size, hand.shape_mesh,
+              hand.shape_bound_radius]
+    out = {"penetration_mm": [], "self_penetration_mm": [], "contact_count": []}
+    for a, b in _chunks(len(pose), _chunk_size(hand, opt, d)):
+        batch = _Batch(hand, obj, pose[a:b], opt, self_collision_mask(hand))
+        B = batch.B
+        batch.kinematics()
+        depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
+        wp.launch(checks.hand_into_object_depth_kernel, dim=(B, hand.collision_count), device=d,
+                  inputs=[obj.mesh.id, obj.sign_method, batch.max_dist, batch.col], outputs=[depth_h])
+        wp.launch(checks.object_into_hand_depth_kernel, dim=(B, obj.surface_count), device=d,
+                  inputs=[obj.surface_points, batch.link_rot, batch.link_pos, *shapes], outputs=[depth_o])
+        wp.launch(checks.self_penetration_depth_kernel, dim=(B, hand.collision_count), device=d,
+                  inputs=[batch.col, hand.collision_link, batch.link_rot, batch.link_pos, mask, *shapes],
+                  outputs=[depth_s])
+        touching = wp.zeros((B, hand.link_count), dtype=int, device=d)
+        wp.launch(checks.links_in_contact_kernel, dim=(B, hand.surface_count), device=d,
+                  inputs=[obj.mesh.id, obj.sign_method, opt.contact_distance, batch.surf, hand.surface_link],
+                  outputs=[touching])
+        out["penetration_mm"].append(1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()))
+        out["self_penetration_mm"].append(1e3 * depth_s.numpy())
+        out["contact_count"].append(touching.numpy().sum(axis=1))
+    return {k: np.concatenate(v).astype(np.float64 if k != "contact_count" else np.int64) for k, v in out.items()}
+
+
+def _collision_free_seeds(hand, obj, count, rng, opt):
+    """Seeds whose open hand does not penetrate the object: the coarse prefilter; colliding seeds are re-drawn
+    farther out (offset x 1.25 per round), and dropped after seed_retries rounds."""
+    pts, nrm = obj.numpy_surface()
+    poses = seed_poses(hand, pts, nrm, count, rng, opt.seed_tilt_deg)
+    ok = np.zeros(count, dtype=bool)
+    for round_ in range(opt.seed_retries + 1):
+        todo = np.flatnonzero(~ok)
+        if len(todo) == 0:
+            break
+        if round_ > 0:
+            fresh = seed_poses(hand, pts, nrm, len(todo), rng, opt.seed_tilt_deg, 1.25 ** round_,
+                               start=int(rng.integers(len(pts))))
+            poses[todo] = fresh
+        chk = final_check(hand, obj, poses[todo], opt.replace(contact_distance=1e-4))
+        ok[todo] = (chk["penetration_mm"] <= 0.0)
+    return poses[ok]
+
+
+def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, device=None,
+         options: PlanOptions | None = None, progress: bool = False) -> Grasps:
+    """Plan `num_grasps` grasps of `hand` on `obj` (DiPGrasp). Returns all of them, valid first, by energy.
+
+    device: must match the models' device when given (load both with device=...).
+    """
+    opt = options or PlanOptions()
+    if not isinstance(opt, PlanOptions):
+        raise OptionsError(f"options must be a PlanOptions, got {type(opt).__name__}")
+    num_grasps = int(num_grasps)
+    if num_grasps < 0:
+        raise OptionsError(f"num_grasps must be >= 0, got {num_grasps}")
+    if device is not None and resolve_device(device) != hand.device:
+        raise OptionsError(f"device '{device}' differs from the hand's '{hand.device}'; load the hand and object with "
+                           f"device='{device}'")
+    _check_devices(hand, obj)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    seeds = _collision_free_seeds(hand, obj, num_grasps, rng, opt) if num_grasps else np.zeros((0, hand.pose_size))
+    pose = optimize(hand, obj, seeds, opt, progress=progress) if len(seeds) else seeds
+    grasps = _assemble(hand, obj, pose, opt)
+    grasps.metadata.update(_metadata(hand, obj, opt, seed, num_grasps, len(seeds), time.perf_counter() - t0))
+    return grasps.sorted()
+
+
+def _assemble(hand, obj, pose, opt) -> Grasps:
+    if len(pose) == 0:
+        return Grasps(hand.name, hand.dof_names, np.zeros((0, hand.pose_size)), np.zeros(0), {t: np.zeros(0) for t in TERMS},
+                      np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool))
+    total, terms = evaluate_energy(hand, obj, pose, opt)
+    chk = final_check(hand, obj, pose, opt)
+    valid = ((chk["penetration_mm"] <= opt.max_penetration_mm)
+             & (chk["self_penetration_mm"] <= opt.max_self_penetration_mm)
+             & (chk["contact_count"] >= opt.min_contact_links)
+             & (terms["force_closure"] <= opt.max_force_closure))
+    terms["self_penetration_mm"] = chk["self_penetration_mm"]
+    return Grasps(hand.name, hand.dof_names, pose, total, terms, chk["penetration_mm"], chk["contact_count"], valid,
+                  pregrasp_poses(hand, pose, opt), squeeze_poses(hand, pose, opt))
+
+
+def squeeze_poses(hand, pose, opt):
+    """Joints moved squeeze_fraction of the way toward the closed pose (the closing target for simulation)."""
+    out = pose.copy()
+    out[:, 9:] += opt.squeeze_fraction * (hand.closed_q - out[:, 9:])
+    return out
+
+
+def pregrasp_poses(hand, pose, opt):
+    """Fingers partly reopened and the wrist backed off along the approach axis (for execution)."""
+    out = pose.copy()
+    out[:, 9:] += opt.pregrasp_open_fraction * (hand.open_q - out[:, 9:])
+    R = r6_to_matrix(pose[:, 3:9])
+    R_pr, _ = palm_in_root(hand, hand.open_q)
+    approach_world = np.einsum("bij,j->bi", R, R_pr @ hand.approach_axis)
+    out[:, :3] -= opt.pregrasp_backoff * approach_world
+    return out
+
+
+def _metadata(hand, obj, opt, seed, requested, seeded, seconds):
+    import hashlib
+
+    from . import __version__
+
+    with open(hand.description_path, "rb") as f:
+        digest = hashlib.sha256(f.read()).hexdigest()[:16]
+    return {"hand_file": hand.description_path, "hand_sha256": digest, "object": obj.name, "object_source": obj.source,
+            "object_faces": int(len(obj.faces)), "options": opt.to_dict(), "seed": int(seed), "version": __version__,
+            "device": hand.device, "requested": requested, "seeded": seeded, "seconds": seconds}
+
+
+def warmup(device: str = "cpu") -> None:
+    """Compile the planner kernels (a 2-grasp plan of the smallest shipped hand on a cube)."""
+    from .hand_model import load_hand, list_hands
+    from .object_model import load_object
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        name = "parallel_jaw" if "parallel_jaw" in list_hands() else list_hands()[0]
+        plan(load_hand(name, device=device), load_object("cube", device=device), 2,
+             options=PlanOptions(outer_steps=1, inner_steps=2))

@@ -1,0 +1,49 @@
+"""`warpgrasp validate`: shake-test a grasp file in simulation and write a JSON report.
+
+Wire it into the main command line with `register(subparsers)` (warpgrasp/cli.py keeps the list of registrars).
+"""
+
+from __future__ import annotations
+
+import json
+
+__all__ = ["register", "cmd_validate"]
+
+EXAMPLE = ("example: warpgrasp validate --hand parallel_jaw --object cube --grasps grasps.npz "
+           "--report report.json")
+
+
+def cmd_validate(args) -> int:
+    import warpgrasp as wg
+    from warpgrasp.grasps import Grasps
+    from warpgrasp.sim import SimOptions, validate
+
+    device = args.device
+    hand = wg.load_hand(args.hand, device=device)
+    obj = wg.load_object(args.object, device=device)
+    grasps = Grasps.load(args.grasps, hand=hand)
+    opt = SimOptions() if args.backend is None else SimOptions(backend=args.backend)
+    report = validate(hand, obj, grasps, device=device, options=opt, progress=args.progress)
+    report.save_json(args.report)
+    if args.json:
+        print(json.dumps(report.to_dict(per_grasp=False)))
+    else:
+        print(f"{report.summary()}; wrote {args.report}")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the `validate` subcommand to an argparse subparsers object."""
+    v = subparsers.add_parser("validate", help="shake-test grasps in simulation (Newton + MuJoCo) and write a report",
+                              epilog=EXAMPLE)
+    v.add_argument("--hand", required=True, help="shipped hand name or URDF / MJCF path")
+    v.add_argument("--object", required=True, help="shipped object name (box, cube, can, sphere, bottle) or mesh path")
+    v.add_argument("--grasps", required=True, help="grasp file (.npz) written by `warpgrasp plan`")
+    v.add_argument("--report", required=True, help="output JSON report")
+    v.add_argument("--device", default="cpu", help="Warp device: cpu (MuJoCo C) or cuda[:N] (mujoco_warp); "
+                                                   "default cpu")
+    v.add_argument("--backend", default=None, choices=["auto", "mujoco_cpu", "mujoco_warp"],
+                   help="simulator backend (default: from the device)")
+    v.add_argument("--json", action="store_true", help="print the summary as one JSON line")
+    v.add_argument("--progress", action="store_true", help="show a progress bar")
+    v.set_defaults(func=cmd_validate)
