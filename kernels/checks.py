@@ -2,7 +2,25 @@
 
 import warp as wp
 
+from .energies import near_link
 from .geometry import object_closest, shape_sdf
+from .matching import outside_box
+
+
+@wp.func
+def link_penetration(x: wp.vec3, R: wp.mat33, t: wp.vec3, first: int, last: int,
+                     shape_type: wp.array(dtype=int), shape_rot: wp.array(dtype=wp.mat33),
+                     shape_pos: wp.array(dtype=wp.vec3), shape_size: wp.array(dtype=wp.vec3),
+                     shape_mesh: wp.array(dtype=wp.uint64), shape_bound_radius: wp.array(dtype=float)) -> float:
+    """Depth (m, >= 0) of world point x inside the union of one posed link's shapes first..last-1."""
+    depth = float(0.0)
+    for s in range(first, last):
+        centre = t + R * shape_pos[s]
+        if wp.length(x - centre) < shape_bound_radius[s]:
+            local = wp.transpose(R * shape_rot[s]) * (x - centre)
+            d = shape_sdf(shape_type[s], shape_size[s], shape_mesh[s], local, shape_bound_radius[s])
+            depth = wp.max(depth, -d)
+    return depth
 
 
 @wp.kernel(enable_backward=False)
@@ -10,12 +28,17 @@ def hand_into_object_depth_kernel(
     mesh: wp.uint64,
     sign_method: int,
     max_dist: float,
+    box_lo: wp.vec3,
+    box_hi: wp.vec3,
     points: wp.array2d(dtype=wp.vec3),
     # outputs
     depth_out: wp.array(dtype=float),
 ):
-    """Deepest hand collision sample inside the object, m (0 when none). points [B, Q]; depth_out [B], zeroed."""
+    """Deepest hand collision sample inside the object, m (0 when none). points [B, Q]; depth_out [B], zeroed.
+    Points outside the object's bounding box [box_lo, box_hi] cannot be inside and skip the query."""
     b, i = wp.tid()
+    if outside_box(points[b, i], box_lo, box_hi, 0.0):
+        return
     hit = object_closest(mesh, sign_method, points[b, i], max_dist)
     if hit.found != 0 and hit.distance < 0.0:
         wp.atomic_max(depth_out, b, -hit.distance)
@@ -34,6 +57,9 @@ def object_into_hand_depth_kernel(
     shape_size: wp.array(dtype=wp.vec3),
     shape_mesh: wp.array(dtype=wp.uint64),
     shape_bound_radius: wp.array(dtype=float),
+    link_shape_start: wp.array(dtype=int),
+    link_bound_centre: wp.array(dtype=wp.vec3),
+    link_bound_radius: wp.array(dtype=float),
     # outputs
     depth_out: wp.array(dtype=float),
 ):
@@ -41,15 +67,13 @@ def object_into_hand_depth_kernel(
     Catches thin objects between finger samples that the hand -> object query misses."""
     b, i = wp.tid()
     o = object_points[i]
-    for s in range(shape_link.shape[0]):
-        link = shape_link[s]
-        R = link_rot[b, link]
-        centre = link_pos[b, link] + R * shape_pos[s]
-        if wp.length(o - centre) < shape_bound_radius[s]:
-            local = wp.transpose(R * shape_rot[s]) * (o - centre)
-            d = shape_sdf(shape_type[s], shape_size[s], shape_mesh[s], local, shape_bound_radius[s])
-            if d < 0.0:
-                wp.atomic_max(depth_out, b, -d)
+    for link in range(link_bound_radius.shape[0]):
+        if near_link(o, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link], 0.0):
+            depth = link_penetration(o, link_rot[b, link], link_pos[b, link], link_shape_start[link],
+                                     link_shape_start[link + 1], shape_type, shape_rot, shape_pos, shape_size,
+                                     shape_mesh, shape_bound_radius)
+            if depth > 0.0:
+                wp.atomic_max(depth_out, b, depth)
 
 
 @wp.kernel(enable_backward=False)
@@ -67,6 +91,9 @@ def self_penetration_depth_kernel(
     shape_size: wp.array(dtype=wp.vec3),
     shape_mesh: wp.array(dtype=wp.uint64),
     shape_bound_radius: wp.array(dtype=float),
+    link_shape_start: wp.array(dtype=int),
+    link_bound_centre: wp.array(dtype=wp.vec3),
+    link_bound_radius: wp.array(dtype=float),
     # outputs
     depth_out: wp.array(dtype=float),
 ):
@@ -75,16 +102,15 @@ def self_penetration_depth_kernel(
     b, i = wp.tid()
     x = points[b, i]
     a = point_link[i]
-    for s in range(shape_link.shape[0]):
-        link = shape_link[s]
+    for link in range(link_bound_radius.shape[0]):
         if pair_mask[a, link] != 0:
-            R = link_rot[b, link]
-            centre = link_pos[b, link] + R * shape_pos[s]
-            if wp.length(x - centre) < shape_bound_radius[s]:
-                local = wp.transpose(R * shape_rot[s]) * (x - centre)
-                d = shape_sdf(shape_type[s], shape_size[s], shape_mesh[s], local, shape_bound_radius[s])
-                if d < 0.0:
-                    wp.atomic_max(depth_out, b, -d)
+            if near_link(x, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link],
+                         0.0):
+                depth = link_penetration(x, link_rot[b, link], link_pos[b, link], link_shape_start[link],
+                                         link_shape_start[link + 1], shape_type, shape_rot, shape_pos, shape_size,
+                                         shape_mesh, shape_bound_radius)
+                if depth > 0.0:
+                    wp.atomic_max(depth_out, b, depth)
 
 
 @wp.kernel(enable_backward=False)
@@ -96,10 +122,14 @@ def links_in_contact_kernel(
     point_link: wp.array(dtype=int),
     # outputs
     contact_out: wp.array2d(dtype=int),
+    normal_sum_out: wp.array2d(dtype=wp.vec3),
 ):
     """contact_out[b, link] = 1 when a surface sample of that link lies within contact_distance of the object
-    (inside counts too). points [B, P]; contact_out [B, L], zeroed."""
+    (inside counts too); normal_sum_out[b, link] sums the object normals at those samples (their mean direction
+    is the link's contact normal). points [B, P]; outputs [B, L], zeroed."""
     b, i = wp.tid()
     hit = object_closest(mesh, sign_method, points[b, i], contact_distance)
     if hit.found != 0 and hit.distance < contact_distance:
-        contact_out[b, point_link[i]] = 1
+        link = point_link[i]
+        contact_out[b, link] = 1
+        wp.atomic_add(normal_sum_out, b, link, hit.normal)

@@ -123,6 +123,14 @@ def hand_shape_distance(kind: int, size: wp.vec3, mesh: wp.uint64, p: wp.vec3, m
 
 
 @wp.func
+def near_link(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, centre: wp.vec3, radius: float, margin: float) -> bool:
+    """Whether x lies within margin of a link's bounding sphere (radius < 0: the link has no shapes)."""
+    if radius < 0.0:
+        return False
+    return wp.length(x - (link_t + link_R * centre)) <= radius + margin
+
+
+@wp.func
 def posed_shape_barrier(
     x: wp.vec3,
     link_R: wp.mat33,
@@ -180,6 +188,9 @@ def object_hand_barrier_kernel(
     shape_size: wp.array(dtype=wp.vec3),
     shape_mesh: wp.array(dtype=wp.uint64),
     shape_bound_radius: wp.array(dtype=float),
+    link_shape_start: wp.array(dtype=int),
+    link_bound_centre: wp.array(dtype=wp.vec3),
+    link_bound_radius: wp.array(dtype=float),
     d_hat: float,
     weight: float,
     # outputs
@@ -188,16 +199,18 @@ def object_hand_barrier_kernel(
     """Object -> hand penetration: weight * sum_{o, s} b(sdf_s(o); d_hat) over object samples and hand shapes.
 
     Launch dim (B, N); link_rot, link_pos [B, L] (from forward_kinematics, on the tape); object_points [N];
-    shape_* [S] (HandModel fields). Catches object features (edges, corners) poking between hand samples.
+    shape_* [S] and link_* [L] (HandModel.shape_inputs; whole links are culled by their bounding spheres
+    first). Catches object features (edges, corners) poking between hand samples.
     """
     b, i = wp.tid()
     o = object_points[i]
-    for s in range(shape_link.shape[0]):
-        link = shape_link[s]
-        e = posed_shape_barrier(o, link_rot[b, link], link_pos[b, link], shape_rot[s], shape_pos[s],
-                                shape_type[s], shape_size[s], shape_mesh[s], shape_bound_radius[s], d_hat)
-        if e > 0.0:
-            wp.atomic_add(energy_out, b, weight * e)
+    for link in range(link_bound_radius.shape[0]):
+        if near_link(o, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link], d_hat):
+            for s in range(link_shape_start[link], link_shape_start[link + 1]):
+                e = posed_shape_barrier(o, link_rot[b, link], link_pos[b, link], shape_rot[s], shape_pos[s],
+                                        shape_type[s], shape_size[s], shape_mesh[s], shape_bound_radius[s], d_hat)
+                if e > 0.0:
+                    wp.atomic_add(energy_out, b, weight * e)
 
 
 @wp.kernel
@@ -215,6 +228,9 @@ def self_collision_barrier_kernel(
     shape_size: wp.array(dtype=wp.vec3),
     shape_mesh: wp.array(dtype=wp.uint64),
     shape_bound_radius: wp.array(dtype=float),
+    link_shape_start: wp.array(dtype=int),
+    link_bound_centre: wp.array(dtype=wp.vec3),
+    link_bound_radius: wp.array(dtype=float),
     d_hat: float,
     weight: float,
     # outputs
@@ -229,13 +245,16 @@ def self_collision_barrier_kernel(
     b, i = wp.tid()
     x = points[b, i]
     la = point_link[i]
-    for s in range(shape_link.shape[0]):
-        link = shape_link[s]
+    for link in range(link_bound_radius.shape[0]):
         if pair_mask[la, link] != 0:
-            e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shape_rot[s], shape_pos[s],
-                                    shape_type[s], shape_size[s], shape_mesh[s], shape_bound_radius[s], d_hat)
-            if e > 0.0:
-                wp.atomic_add(energy_out, b, weight * e)
+            if near_link(x, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link],
+                         d_hat):
+                for s in range(link_shape_start[link], link_shape_start[link + 1]):
+                    e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shape_rot[s], shape_pos[s],
+                                            shape_type[s], shape_size[s], shape_mesh[s], shape_bound_radius[s],
+                                            d_hat)
+                    if e > 0.0:
+                        wp.atomic_add(energy_out, b, weight * e)
 
 
 # ------------------------------------------------------------------------------------------------ joint limits

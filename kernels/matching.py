@@ -113,3 +113,39 @@ def weight_matches_kernel(
     if point_weight[i] == 0.0:
         normal_out[b, i] = wp.vec3(0.0)
         dist_out[b, i] = 1.0e10
+
+
+@wp.func
+def outside_box(x: wp.vec3, lo: wp.vec3, hi: wp.vec3, margin: float) -> bool:
+    return (x[0] < lo[0] - margin or x[1] < lo[1] - margin or x[2] < lo[2] - margin
+            or x[0] > hi[0] + margin or x[1] > hi[1] + margin or x[2] > hi[2] + margin)
+
+
+@wp.kernel(enable_backward=False)
+def match_near_points_kernel(
+    mesh: wp.uint64,
+    sign_method: int,
+    max_dist: float,
+    box_lo: wp.vec3,
+    box_hi: wp.vec3,
+    margin: float,
+    points: wp.array2d(dtype=wp.vec3),
+    # outputs
+    closest_out: wp.array2d(dtype=wp.vec3),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    dist_out: wp.array2d(dtype=float),
+):
+    """match_points_kernel for the collision barrier: points farther than `margin` outside the object's
+    bounding box [box_lo, box_hi] cannot be within the barrier's reach, so they skip the BVH query and come
+    back unmatched (zero normal). Launch dim (B, Q)."""
+    b, i = wp.tid()
+    x = points[b, i]
+    closest_out[b, i] = x
+    normal_out[b, i] = wp.vec3(0.0)
+    dist_out[b, i] = max_dist
+    if not outside_box(x, box_lo, box_hi, margin):
+        hit = object_closest(mesh, sign_method, x, max_dist)
+        if hit.found != 0:
+            closest_out[b, i] = hit.point
+            normal_out[b, i] = hit.normal
+            dist_out[b, i] = hit.distance

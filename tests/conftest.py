@@ -10,6 +10,7 @@ import warp as wp
 
 warnings.filterwarnings("ignore", message=".*CUDA driver.*")
 wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING
 
 
 def _devices():

@@ -116,8 +116,7 @@ def match(obj, points, max_dist=1.0):
 
 
 def shape_inputs(hand):
-    return [hand.shape_link, hand.shape_type, hand.shape_rot, hand.shape_pos, hand.shape_size, hand.shape_mesh,
-            hand.shape_bound_radius]
+    return list(hand.shape_inputs)
 
 
 # ------------------------------------------------------------------------------------------------ barrier
@@ -416,6 +415,15 @@ def test_object_hand_barrier_every_shape_kind(hand):
                    zip([hand.shape_link.numpy(), hand.shape_type.numpy(), hand.shape_rot.numpy(),
                         hand.shape_pos.numpy(), hand.shape_size.numpy(), hand.shape_mesh.numpy(),
                         hand.shape_bound_radius.numpy()], shape_inputs(hand))]
+            L = hand.link_count  # link ranges and bounding spheres that hold this one shape only
+            start = np.where(np.arange(L + 1) > link, 1, 0)
+            centre_l = np.zeros((L, 3))
+            centre_l[link] = shapes["pos"][s]
+            radius_l = np.full(L, -1.0)
+            radius_l[link] = shapes["bound"][s]
+            sub += [wp.array(start.astype(np.int32), dtype=int, device=DEV),
+                    wp.array(centre_l.astype(np.float32), dtype=wp.vec3, device=DEV),
+                    wp.array(radius_l.astype(np.float32), dtype=float, device=DEV)]
             e = zeros(1)
             tape = wp.Tape()
             with tape:

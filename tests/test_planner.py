@@ -21,25 +21,25 @@ def _load(hand, obj):
 
 
 def test_parallel_jaw_grasps_a_box_across_opposite_faces():
+    import trimesh
+
     hand, obj = _load("parallel_jaw", "box")
     grasps = wg.plan(hand, obj, 24, seed=0, options=FAST)
-    assert grasps.valid.sum() >= 3
-    best = grasps.subset(np.flatnonzero(grasps.valid)[:3])
-    pts, _ = wg.hand_samples(hand, best.pose)
+    valid = grasps.valid_only()
+    assert len(valid) >= 3
+    tm = trimesh.Trimesh(obj.vertices, obj.faces)
+    pts, _ = wg.hand_samples(hand, valid.pose)
     link, _, _ = hand.numpy_samples("surface")
-    for b in range(len(best)):
-        # the nearest box face of each finger pad: normals must be opposite (antipodal)
+    inner = hand.surface_inner.numpy() > 0
+    for b in range(len(valid)):
         normals = []
-        for name in ("panda_leftfinger", "panda_rightfinger"):
-            sel = link == hand.link_names.index(name)
-            p = pts[b, sel]
-            p = p[np.argmin(np.abs(np.abs(p) - [0.03, 0.03, 0.06]).min(axis=1))]
-            axis = int(np.argmin(np.abs(np.abs(p) - [0.03, 0.03, 0.06])))
-            n = np.zeros(3)
-            n[axis] = np.sign(p[axis])
-            normals.append(n)
-        assert normals[0] @ normals[1] == pytest.approx(-1.0)
-        assert best.penetration_mm[b] <= 1.0 and best.contact_count[b] >= 2
+        for name in ("panda_leftfinger", "panda_rightfinger"):  # each pad's nearest box face
+            sel = (link == hand.link_names.index(name)) & inner
+            _, dist, face = trimesh.proximity.closest_point(tm, pts[b, sel])
+            normals.append(tm.face_normals[face[np.argmin(dist)]])
+            assert dist.min() < 0.012  # the pads are at the faces (the squeeze closes the last millimetres)
+        assert normals[0] @ normals[1] == pytest.approx(-1.0, abs=1e-6)  # antipodal: opposite faces
+        assert valid.penetration_mm[b] <= 1.0 and valid.contact_count[b] >= 2
 
 
 @pytest.mark.parametrize("hand_name", ["barrett", "shadow"])

@@ -134,14 +134,12 @@ def test_nonconvex_object_is_decomposed():
     assert what == f"convex decomposition ({len(parts)} parts)"
 
 
-def test_cli_validate_end_to_end(jaw, tmp_path, capsys, monkeypatch):
+def test_cli_validate_end_to_end(jaw, tmp_path, capsys):
     from warpgrasp import cli
-    from warpgrasp.sim.cli import register
 
     grasp_file = str(tmp_path / "grasps.npz")
     Grasps(jaw.name, jaw.dof_names, np.stack([jaw_grasp(), jaw_grasp(back=0.05)])).save(grasp_file)
     report_file = str(tmp_path / "report.json")
-    monkeypatch.setattr(cli, "_PLUGINS", [register])
     rc = cli.main(["validate", "--hand", "parallel_jaw", "--object", "cube", "--grasps", grasp_file,
                    "--report", report_file, "--device", "cpu", "--json"])
     assert rc == 0
@@ -157,6 +155,8 @@ def test_cli_validate_end_to_end(jaw, tmp_path, capsys, monkeypatch):
     assert rc == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("warpgrasp validate: error:") and "\n" not in err
+
+    from warpgrasp.sim.cli import register
 
     p = argparse.ArgumentParser()
     register(p.add_subparsers(dest="command"))

@@ -6,7 +6,7 @@ import os
 import numpy as np
 import warp as wp
 
-from .errors import HandDescriptionError, HandSpecError
+from .errors import HandDescriptionError, HandSpecError, OptionsError
 from .hand_description import HandDescription, read_description
 from .hand_geometry import link_fk_numpy, shape_mesh, shape_sdf_numpy
 from .hand_spec import build_spec, find_spec_file, read_spec, warn_inferred
@@ -39,7 +39,7 @@ def resolve_device(device=None) -> str:
     try:
         return str(wp.get_device(device))
     except Exception as e:
-        raise ValueError(f"unknown or unavailable Warp device {device!r}: {e}") from e
+        raise OptionsError(f"unknown or unavailable Warp device {device!r} ({e}); use 'cpu' or 'cuda:N'") from e
 
 
 def _find_description(name_or_path: str):
@@ -125,6 +125,7 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
         raise HandSpecError(f"{source}: none of the contact_links {list(spec.contact_links)} has collision geometry, "
                             "so there are no surface points to plan with")
 
+    desc.shapes.sort(key=lambda sh: sh.link)  # stable: per-link shape ranges for link-level culling
     shape_mesh_ids, keep = [], []
     for s in desc.shapes:
         if s.kind == "mesh":
@@ -147,6 +148,8 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
 
     inner = _inner_facing(desc, dof_names, np.array([spec.closed_pose[n] for n in dof_names]), surface)
     bound = [np.linalg.norm(shape_mesh(s)[0] - s.xform[:3, 3], axis=1).max() for s in desc.shapes]
+    link_start, link_centre, link_radius = _link_bounds(desc)
+    check = _sample_links(desc, links_with_shapes, spec.check_samples_per_link, rng)
     open_q = np.array([spec.open_pose[n] for n in dof_names])
     closed_q = np.array([spec.closed_pose[n] for n in dof_names])
     return HandModel(
@@ -174,8 +177,29 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
         shape_size=arr([s.size for s in desc.shapes], wp.vec3),
         shape_mesh=arr(shape_mesh_ids, wp.uint64),
         shape_bound_radius=arr(bound, float),
+        link_shape_start=arr(link_start, int), link_bound_centre=arr(link_centre, wp.vec3),
+        link_bound_radius=arr(link_radius, float),
+        check_link=arr(check[0], int), check_local=arr(check[1], wp.vec3), check_normal_local=arr(check[2], wp.vec3),
         _keep_alive=tuple(keep),
     )
+
+
+def _link_bounds(desc: HandDescription):
+    """Per link: first shape index (CSR over shapes sorted by link, [L + 1]) and a bounding sphere of its
+    shapes (centre [L, 3] in the link frame, radius [L]; radius -1 for links without shapes)."""
+    L = len(desc.link_names)
+    start = np.zeros(L + 1, dtype=np.int64)
+    centre, radius = np.zeros((L, 3)), np.full(L, -1.0)
+    for s in desc.shapes:
+        start[s.link + 1] += 1
+    start = np.cumsum(start)
+    for li in range(L):
+        shapes = desc.shapes[start[li]:start[li + 1]]
+        if shapes:
+            v = np.concatenate([shape_mesh(sh)[0] for sh in shapes])
+            c = 0.5 * (v.min(0) + v.max(0))
+            centre[li], radius[li] = c, np.linalg.norm(v - c, axis=1).max()
+    return start, centre, radius
 
 
 def _inner_facing(desc: HandDescription, dof_names, closed_q, surface) -> np.ndarray:

@@ -17,7 +17,7 @@ __all__ = ["HandSpec", "read_spec", "infer_spec", "SPEC_KEYS"]
 
 SPEC_KEYS = {
     "description", "palm_link", "approach_axis", "palm_offset", "open_pose", "closed_pose", "contact_links",
-    "surface_samples_per_link", "collision_samples_per_link", "collision_exceptions", "barrier", "name",
+    "surface_samples_per_link", "collision_samples_per_link", "check_samples_per_link", "collision_exceptions", "barrier", "name",
 }
 
 
@@ -33,7 +33,8 @@ class HandSpec:
     closed_pose: dict  # independent joint name -> value, fingers closed
     contact_links: tuple  # links whose surface samples enter contact energies and contact maps
     surface_samples_per_link: int = 32
-    collision_samples_per_link: int = 64
+    collision_samples_per_link: int = 32
+    check_samples_per_link: int = 160  # dense samples for the final penetration check
     collision_exceptions: tuple = ()  # ((link_a, link_b), ...) pairs exempt from self-collision
     object_threshold: float = 0.005  # m, d_hat of the hand-object collision barrier
     self_threshold: float = 0.002  # m, d_hat of the finger self-collision barrier
@@ -106,7 +107,7 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
     if unknown:
         raise HandSpecError(f"{source}: barrier has unknown keys {sorted(unknown)}")
     counts = {}
-    for key in ("surface_samples_per_link", "collision_samples_per_link"):
+    for key in ("surface_samples_per_link", "collision_samples_per_link", "check_samples_per_link"):
         n = int(raw.get(key, getattr(HandSpec, key)))
         if not 1 <= n <= 4096:
             raise HandSpecError(f"{source}: {key} must be between 1 and 4096; got {n}")

@@ -69,8 +69,10 @@ def transform_samples(hand: HandModel, link_rot, link_pos, which: str = "surface
         link, local, nlocal = hand.surface_link, hand.surface_local, hand.surface_normal_local
     elif which == "collision":
         link, local, nlocal = hand.collision_link, hand.collision_local, hand.collision_normal_local
+    elif which == "check":
+        link, local, nlocal = hand.check_link, hand.check_local, hand.check_normal_local
     else:
-        raise ValueError(f"which must be 'surface' or 'collision', got {which!r}")
+        raise ValueError(f"which must be 'surface', 'collision' or 'check', got {which!r}")
     B, P = link_rot.shape[0], link.shape[0]
     if points is None:
         rg = link_rot.requires_grad

@@ -34,7 +34,7 @@ class PlanOptions:
     lr_decay: float = 0.995  # learning rates times decay^step
     # matching and contacts
     match_max_distance: float = 0.2  # m: farther hand points are not matched (weight 0)
-    barrier_object_points: int = 512  # object samples in the object -> hand barrier during the search (all 2048 in the check)
+    barrier_object_points: int = 256  # object samples in the object -> hand barrier during the search (all 2048 in the check)
     fc_contacts: int = 4  # force-closure contact points per grasp (paper: 4)
     fc_nearest_fraction: float = 0.2  # picked by FPS among the nearest 20% of the hand points (paper)
     joint_margin_fraction: float = 0.2  # joint barrier active within 20% of the range of each limit (paper)
@@ -46,7 +46,7 @@ class PlanOptions:
     max_penetration_mm: float = 1.0  # valid grasps penetrate at most this much (hand <-> object)
     max_self_penetration_mm: float = 2.0
     min_contact_links: int = 2
-    max_force_closure: float = 0.6  # valid grasps have ||G c|| at most this (4 unit normals: 0 is ideal)
+    min_opposition: float = 0.3  # some two touching links push against each other: n_a . n_b <= -0.3
     # squeeze / pre-grasp outputs
     squeeze_fraction: float = 0.15  # squeeze target: joints this fraction of the way toward the closed pose
     pregrasp_backoff: float = 0.05  # m: pre-grasp wrist backed off along the approach axis

@@ -18,7 +18,7 @@ from .grasps import Grasps
 from .hand_model import resolve_device
 from .kernels import checks, energies, matching, optim
 from .kernels.kinematics import forward_kinematics_kernel, transform_points_kernel
-from .kinematics import check_pose
+from .kinematics import check_pose, transform_samples
 from .object_model import _make
 from .options import PlanOptions
 from .rotations import r6_to_matrix
@@ -146,6 +146,7 @@ class _Batch:
         self.dof_lower = wp.array(hand.dof_lower.astype(np.float32), dtype=float, device=d)
         self.dof_upper = wp.array(hand.dof_upper.astype(np.float32), dtype=float, device=d)
         self.com = wp.vec3(*obj.center_of_mass.astype(np.float32))
+        self.box_lo, self.box_hi = wp.vec3(*obj.bbox_min.astype(np.float32)), wp.vec3(*obj.bbox_max.astype(np.float32))
         self.max_dist = float(max(opt.match_max_distance, 2.0 * obj.extent))
         # object -> hand barrier on the first FPS samples only (FPS order: a coarser, still even, cover)
         self.barrier_points = obj.surface_points[: min(obj.surface_count, opt.barrier_object_points)]
@@ -179,15 +180,15 @@ class _Batch:
 
     def collision_query(self):
         o = self.obj
-        wp.launch(matching.match_points_kernel, dim=(self.B, self.hand.collision_count), device=self.device,
-                  inputs=[o.mesh.id, o.sign_method, self.max_dist, self.col],
+        wp.launch(matching.match_near_points_kernel, dim=(self.B, self.hand.collision_count), device=self.device,
+                  inputs=[o.mesh.id, o.sign_method, self.max_dist, self.box_lo, self.box_hi,
+                          self.hand.spec.object_threshold, self.col],
                   outputs=[self.col_c, self.col_cn, self.col_d], record_tape=False)
 
     def energies(self, out, weights):
         """Add every term, each times its weight, into `out` [B]. weights: dict term -> float."""
         h, o, d, B = self.hand, self.obj, self.device, self.B
-        shapes = [h.shape_link, h.shape_type, h.shape_rot, h.shape_pos, h.shape_size, h.shape_mesh,
-                  h.shape_bound_radius]
+        shapes = h.shape_inputs
         P, Q, N = h.surface_count, h.collision_count, self.barrier_points.shape[0]
         wp.launch(energies.point_to_plane_energy_kernel, dim=(B, P), device=d,
                   inputs=[self.surf, self.match_y, self.match_n, weights["point_plane"]], outputs=[out])
@@ -343,37 +344,55 @@ def evaluate_energy(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options
 def final_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanOptions | None = None) -> dict:
     """Penetration (mm), self-penetration (mm) and links in contact of each grasp, on the full object mesh.
 
+    Uses the hand's dense check samples (check_samples_per_link) and all object samples.
     Returns numpy arrays [B]: penetration_mm (deepest of hand-in-object and object-in-hand), self_penetration_mm,
-    contact_count (links with a surface sample within contact_distance).
+    contact_count (links with a surface sample within contact_distance), opposition (-(smallest dot product of
+    two links' contact normals): 1 for an antipodal pair, 0 with all contacts at right angles or on one side).
     """
     opt = options or PlanOptions()
     pose = check_pose(hand, pose)
     _check_devices(hand, obj)
     d = hand.device
     mask = wp.array(self_collision_mask(hand), dtype=int, device=d)
-    shapes = [hand.shape_link, hand.shape_type, hand.shape_rot, hand.shape_pos, hand.shape_size, hand.shape_mesh,
-              hand.shape_bound_radius]
-    out = {"penetration_mm": [], "self_penetration_mm": [], "contact_count": []}
+    shapes = hand.shape_inputs
+    out = {"penetration_mm": [], "self_penetration_mm": [], "contact_count": [], "opposition": []}
     for a, b in _chunks(len(pose), _chunk_size(hand, opt, d)):
         batch = _Batch(hand, obj, pose[a:b], opt, self_collision_mask(hand))
         B = batch.B
         batch.kinematics()
         depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
-        wp.launch(checks.hand_into_object_depth_kernel, dim=(B, hand.collision_count), device=d,
-                  inputs=[obj.mesh.id, obj.sign_method, batch.max_dist, batch.col], outputs=[depth_h])
+        dense, _ = transform_samples(hand, batch.link_rot, batch.link_pos, "check")
+        wp.launch(checks.hand_into_object_depth_kernel, dim=(B, hand.check_count), device=d,
+                  inputs=[obj.mesh.id, obj.sign_method, batch.max_dist, batch.box_lo, batch.box_hi, dense],
+                  outputs=[depth_h])
         wp.launch(checks.object_into_hand_depth_kernel, dim=(B, obj.surface_count), device=d,
                   inputs=[obj.surface_points, batch.link_rot, batch.link_pos, *shapes], outputs=[depth_o])
-        wp.launch(checks.self_penetration_depth_kernel, dim=(B, hand.collision_count), device=d,
-                  inputs=[batch.col, hand.collision_link, batch.link_rot, batch.link_pos, mask, *shapes],
+        wp.launch(checks.self_penetration_depth_kernel, dim=(B, hand.check_count), device=d,
+                  inputs=[dense, hand.check_link, batch.link_rot, batch.link_pos, mask, *shapes],
                   outputs=[depth_s])
         touching = wp.zeros((B, hand.link_count), dtype=int, device=d)
+        normal_sum = wp.zeros((B, hand.link_count), dtype=wp.vec3, device=d)
         wp.launch(checks.links_in_contact_kernel, dim=(B, hand.surface_count), device=d,
                   inputs=[obj.mesh.id, obj.sign_method, opt.contact_distance, batch.surf, hand.surface_link],
-                  outputs=[touching])
+                  outputs=[touching, normal_sum])
+        out["opposition"].append(_opposition(normal_sum.numpy()))
         out["penetration_mm"].append(1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()))
         out["self_penetration_mm"].append(1e3 * depth_s.numpy())
         out["contact_count"].append(touching.numpy().sum(axis=1))
     return {k: np.concatenate(v).astype(np.float64 if k != "contact_count" else np.int64) for k, v in out.items()}
+
+
+def _opposition(normal_sum: np.ndarray) -> np.ndarray:
+    """-(min over pairs of touching links of n_a . n_b) per grasp [B] from per-link normal sums [B, L, 3];
+    0 with fewer than two touching links. A grasp squeezes the object only where contacts oppose."""
+    length = np.linalg.norm(normal_sum, axis=2, keepdims=True)
+    n = np.where(length > 1e-9, normal_sum / np.maximum(length, 1e-12), 0.0)
+    dots = np.einsum("bli,bmi->blm", n, n)
+    touching = (length[..., 0] > 1e-9)
+    pair = touching[:, :, None] & touching[:, None, :]
+    dots = np.where(pair, dots, np.inf)
+    best = dots.reshape(len(n), -1).min(axis=1)
+    return np.where(np.isfinite(best), -best, 0.0)
 
 
 def _collision_free_seeds(hand, obj, count, rng, opt):
@@ -429,8 +448,9 @@ def _assemble(hand, obj, pose, opt) -> Grasps:
     valid = ((chk["penetration_mm"] <= opt.max_penetration_mm)
              & (chk["self_penetration_mm"] <= opt.max_self_penetration_mm)
              & (chk["contact_count"] >= opt.min_contact_links)
-             & (terms["force_closure"] <= opt.max_force_closure))
+             & (chk["opposition"] >= opt.min_opposition))
     terms["self_penetration_mm"] = chk["self_penetration_mm"]
+    terms["opposition"] = chk["opposition"]
     return Grasps(hand.name, hand.dof_names, pose, total, terms, chk["penetration_mm"], chk["contact_count"], valid,
                   pregrasp_poses(hand, pose, opt), squeeze_poses(hand, pose, opt))
 

@@ -73,8 +73,22 @@ class HandModel:
     shape_size: wp.array  # vec3: box half extents; sphere (r,0,0); capsule / cylinder (r, half length, 0)
     shape_mesh: wp.array  # uint64: wp.Mesh id for mesh shapes (0 otherwise), vertices in the shape frame
     shape_bound_radius: wp.array  # float, m: radius of a sphere around the shape centre holding the shape
+    link_shape_start: wp.array  # int [L + 1]: shapes of link l are shape_link[start[l]:start[l + 1]]
+    link_bound_centre: wp.array  # vec3 [L], m, link frame: centre of a sphere holding all the link's shapes
+    link_bound_radius: wp.array  # float [L], m (-1 for links without shapes)
+
+    # Dense collision samples for the final penetration check (more than the search uses) [C]
+    check_link: wp.array  # int
+    check_local: wp.array  # vec3, m, link frame
+    check_normal_local: wp.array  # vec3, unit, link frame
 
     _keep_alive: tuple = field(default=(), repr=False)  # wp.Mesh objects behind shape_mesh ids
+
+    @property
+    def shape_inputs(self) -> tuple:
+        """The shape arrays in the order the collision kernels take them (after their point inputs)."""
+        return (self.shape_link, self.shape_type, self.shape_rot, self.shape_pos, self.shape_size, self.shape_mesh,
+                self.shape_bound_radius, self.link_shape_start, self.link_bound_centre, self.link_bound_radius)
 
     @property
     def dof(self) -> int:
@@ -97,14 +111,20 @@ class HandModel:
     def collision_count(self) -> int:
         return self.collision_link.shape[0]
 
+    @property
+    def check_count(self) -> int:
+        return self.check_link.shape[0]
+
     def numpy_samples(self, which: str = "surface"):
         """(link [P], points [P, 3], normals [P, 3]) of the surface or collision samples, as numpy."""
         if which == "surface":
             arrs = (self.surface_link, self.surface_local, self.surface_normal_local)
         elif which == "collision":
             arrs = (self.collision_link, self.collision_local, self.collision_normal_local)
+        elif which == "check":
+            arrs = (self.check_link, self.check_local, self.check_normal_local)
         else:
-            raise ValueError(f"which must be 'surface' or 'collision', got {which!r}")
+            raise ValueError(f"which must be 'surface', 'collision' or 'check', got {which!r}")
         return tuple(a.numpy() for a in arrs)
 
     def __repr__(self) -> str:

@@ -5,17 +5,20 @@ palm_link: base_link
 # because finger 3 sits on that side, so we use the symmetric palm normal
 approach_axis: [0.0, 0.0, 1.0]
 # palm top (knuckles) at z 0.091; the flat-open fingers lie at z 0.065..0.12
-palm_offset: [0.10, 0.15]
+palm_offset: [0.09, 0.13]
 # zero pose is flat open with fingers 1 and 2 facing finger 3; med/dist close toward NEGATIVE values here
+# open: a pre-shape with the fingers bent a little (med -0.6, dist -0.3): from the flat zero pose the local
+# search rarely curls the fingers around an object (measured: 1/16 shake-test successes on the can flat,
+# 15/16 with this pre-shape)
 open_pose:
   finger_1_prox_joint: 0.0
-  finger_1_med_joint: 0.0
-  finger_1_dist_joint: 0.0
+  finger_1_med_joint: -0.6
+  finger_1_dist_joint: -0.3
   finger_2_prox_joint: 0.0
-  finger_2_med_joint: 0.0
-  finger_2_dist_joint: 0.0
-  finger_3_med_joint: 0.0
-  finger_3_dist_joint: 0.0
+  finger_2_med_joint: -0.6
+  finger_2_dist_joint: -0.3
+  finger_3_med_joint: -0.6
+  finger_3_dist_joint: -0.3
 closed_pose:
   finger_1_prox_joint: 0.0
   finger_1_med_joint: -1.9

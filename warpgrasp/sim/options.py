@@ -32,8 +32,8 @@ class SimOptions:
     push_accel: float = 0.5  # m/s^2; push force = push_accel * object mass. GenDexGrasp eval
     max_drift: float = 0.02  # m; object displacement limit in every direction. GenDexGrasp eval (2 cm)
     max_rotation: float = 0.5  # rad; object rotation limit in every direction. measured (catches pivoting grasps)
-    max_settle_drift: float = 0.01  # m; more motion while settling = the object was ejected (initial penetration)
-    # measured: a penetrating start shoots the object out; a held one moves < 3 mm
+    max_settle_drift: float = 0.02  # m; more motion while squeezing = the object was ejected (initial penetration); the
+    # same 2 cm as the push limit: multi-finger squeezes legitimately shift the object by ~1 cm (measured, Allegro)
     # --- squeeze (closing target during the test) ----------------------------------------------------------------
     squeeze_prismatic: float = 0.005  # m toward the closed pose for prismatic joints. measured
     squeeze_revolute: float = 0.1  # rad toward the closed pose for revolute joints (~5 mm at a 5 cm lever). measured
@@ -44,8 +44,9 @@ class SimOptions:
     condim: int = 3  # MuJoCo contact dimensions on the object: 3 sliding, 4 +torsional, 6 +rolling. measured
     mu_torsional: float = 0.005  # used when condim >= 4
     mu_rolling: float = 0.0001  # used when condim == 6
-    collision: str = "auto"  # "auto": convex hull if the mesh is convex, else convex decomposition; "hull";
+    collision: str = "auto"  # "auto": convex hull if the mesh is (nearly) convex, else convex decomposition; "hull";
     # "decomposition". MuJoCo collides meshes as their convex hull, so non-convex objects need parts
+    convex_tolerance: float = 0.002  # m: a mesh whose surface lies within this of its hull collides as the hull
     decomposition_max_parts: int = 16  # V-HACD maxConvexHulls. measured: 2-3 s per YCB object
     decomposition_resolution: int = 100000  # V-HACD voxel resolution. measured (400k default: 4x slower)
     maxhullvert: int = -1  # vertices per collision hull, -1 = no limit. measured: Newton's 64 shrinks round objects

@@ -170,6 +170,18 @@ def _object_key(obj) -> str:
     return h.hexdigest()
 
 
+def _nearly_convex(obj, mesh, tolerance: float) -> bool:
+    """True when every surface sample lies within `tolerance` (m) of the convex hull's surface: scanned meshes
+    (YCB) are rarely exactly convex or closed, and their hull is then a truer collider than a decomposition."""
+    import trimesh
+
+    if mesh.is_convex:
+        return True
+    pts, _ = obj.numpy_surface()
+    depth = trimesh.proximity.signed_distance(mesh.convex_hull, pts)  # positive inside the hull
+    return bool(np.max(depth) <= tolerance)
+
+
 def object_collision_parts(obj, opt: SimOptions):
     """(parts [(V, F), ...], description) of the object's collision geometry in the object frame (cached)."""
     import trimesh
@@ -180,7 +192,7 @@ def object_collision_parts(obj, opt: SimOptions):
         return _parts_cache[key]
     mesh = trimesh.Trimesh(np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces, dtype=np.int64),
                            process=False)
-    convex = (not obj.is_cloud) and obj.watertight and bool(mesh.is_convex)
+    convex = (not obj.is_cloud) and _nearly_convex(obj, mesh, opt.convex_tolerance)
     mode = opt.collision
     if mode == "auto":
         mode = "hull" if (convex or obj.is_cloud) else "decomposition"

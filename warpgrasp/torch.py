@@ -1,0 +1,209 @@
+"""PyTorch interop: Warp contact maps and DiPGrasp energies as differentiable torch ops (torch imported lazily).
+
+    from warpgrasp.torch import ContactMap, HandEnergy
+    cmap = ContactMap(hand, obj)(pose)          # [B, N], differentiable w.r.t. pose [B, 9 + dof]
+    energy = HandEnergy(hand, obj)(pose)        # [B] DiPGrasp total energy (planner weights, PlanOptions)
+
+Tensors are wrapped zero-copy (wp.from_torch / wp.to_torch); the Warp kernels run in float32 on the hand's
+device (a CPU tensor needs a CPU hand, a CUDA tensor a hand on that CUDA device), inputs of another dtype are
+cast to float32 and gradients cast back. Backward replays the Warp tape recorded in forward. `import warpgrasp`
+never imports torch; this module imports it when one of its functions or classes is first used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .contact_maps import GAMMA, SHARPNESS, contact_map_from_points, object_points
+from .errors import OptionsError
+
+__all__ = ["contact_map_torch", "hand_energy_torch", "ContactMap", "HandEnergy", "ContactMapFunction",
+           "HandEnergyFunction"]
+
+_LAZY = ("ContactMap", "HandEnergy", "ContactMapFunction", "HandEnergyFunction")
+
+
+def _wp_device(hand, t):
+    dev = str(wp.device_from_torch(t.device))
+    if dev != hand.device:
+        raise OptionsError(f"tensor is on torch device '{t.device}' (Warp '{dev}') but hand '{hand.name}' is on "
+                           f"'{hand.device}'; load the hand and object with device='{dev}'")
+    return dev
+
+
+def _stream(dev):
+    """Run Warp work on torch's current stream for CUDA tensors (ordering with torch ops), nothing on CPU."""
+    if wp.get_device(dev).is_cuda:
+        return wp.ScopedStream(wp.stream_from_torch(dev))
+    import contextlib
+
+    return contextlib.nullcontext()
+
+
+def _pose_in(hand, pose):
+    import torch
+
+    if pose.ndim != 2 or pose.shape[1] != hand.pose_size:
+        raise OptionsError(f"pose has shape {tuple(pose.shape)}; hand '{hand.name}' needs [B, {hand.pose_size}]")
+    dev = _wp_device(hand, pose)
+    p32 = pose.detach().to(torch.float32).contiguous()
+    g32 = torch.zeros_like(p32)
+    return dev, p32, g32, wp.from_torch(p32, dtype=wp.float32, grad=g32, requires_grad=True)
+
+
+def _fresh(g, torch):
+    """Copy an upstream gradient into a fresh contiguous float32 tensor (torch may pass stride-0 expanded
+    gradients, e.g. from .sum(), which Warp refuses)."""
+    out = torch.empty(g.shape, dtype=torch.float32, device=g.device)
+    out.copy_(g)
+    return out
+
+
+class _ContactMapRunner:
+    def __init__(self, hand, obj, points=None, normals=None):
+        self.hand = hand
+        self.points, self.normals = object_points(obj, points, normals)
+
+    def forward(self, pose):
+        """(map [B, N] torch float32, tape, warp arrays kept for backward)."""
+        import torch
+
+        from .kinematics import forward_kinematics, transform_samples
+
+        dev, p32, g32, pose_wp = _pose_in(self.hand, pose)
+        B, N = p32.shape[0], self.points.shape[0]
+        out_t = torch.empty((B, N), dtype=torch.float32, device=pose.device)
+        out_wp = wp.from_torch(out_t, dtype=wp.float32, requires_grad=True)
+        tape = wp.Tape()
+        with _stream(dev), wp.ScopedDevice(dev):
+            with tape:
+                link_rot, link_pos = forward_kinematics(self.hand, pose_wp)
+                surf, _ = transform_samples(self.hand, link_rot, link_pos, "surface")
+                contact_map_from_points(surf, self.points, self.normals, out=out_wp, gamma=GAMMA,
+                                        sharpness=SHARPNESS)
+        return out_t, (tape, pose_wp, g32, out_wp, (link_rot, link_pos, surf))
+
+
+class _EnergyRunner:
+    def __init__(self, hand, obj, options=None):
+        from .options import PlanOptions
+        from .planner import search_object, self_collision_mask
+
+        self.hand, self.obj = hand, search_object(obj)
+        self.opt = options or PlanOptions()
+        if not isinstance(self.opt, PlanOptions):
+            raise OptionsError(f"options must be a PlanOptions, got {type(self.opt).__name__}")
+        self.mask = self_collision_mask(hand)
+
+    def forward(self, pose):
+        """DiPGrasp total energy [B] with the planner's wiring (planner._Batch): nearest points re-matched at
+        this pose (constants of the gradient, as in the planner's steps)."""
+        import torch
+
+        from .planner import _Batch
+
+        dev, p32, g32, pose_wp = _pose_in(self.hand, pose)
+        B = p32.shape[0]
+        with _stream(dev), wp.ScopedDevice(dev):
+            batch = _Batch(self.hand, self.obj, np.zeros((B, self.hand.pose_size)), self.opt, self.mask)
+            batch.pose = pose_wp
+            out_t = torch.zeros(B, dtype=torch.float32, device=pose.device)
+            out_wp = wp.from_torch(out_t, dtype=wp.float32, requires_grad=True)
+            tape = wp.Tape()
+            with tape:
+                batch.kinematics()
+            batch.rematch()
+            batch.collision_query()
+            with tape:
+                batch.energies(out_wp, batch.weights())
+        return out_t, (tape, pose_wp, g32, out_wp, batch)
+
+
+def _backward(saved, grad_out, dtype):
+    import torch
+
+    tape, pose_wp, g32, out_wp, _keep = saved
+    g = _fresh(grad_out, torch)
+    with _stream(str(pose_wp.device)):
+        tape.backward(grads={out_wp: wp.from_torch(g, dtype=wp.float32)})
+    grad = g32.clone().to(dtype)
+    tape.zero()
+    return grad
+
+
+def _build():
+    import torch
+
+    class ContactMapFunction(torch.autograd.Function):
+        """apply(pose [B, D], runner) -> contact maps [B, N]; runner from ContactMap (holds hand and points)."""
+
+        @staticmethod
+        def forward(ctx, pose, runner):
+            out, saved = runner.forward(pose)
+            ctx.saved = saved
+            ctx.in_dtype = pose.dtype
+            return out.to(pose.dtype) if pose.dtype != torch.float32 else out
+
+        @staticmethod
+        def backward(ctx, grad_out):
+            grad = _backward(ctx.saved, grad_out, ctx.in_dtype)
+            return grad, None
+
+    class HandEnergyFunction(torch.autograd.Function):
+        """apply(pose [B, D], runner) -> DiPGrasp total energy [B]."""
+
+        @staticmethod
+        def forward(ctx, pose, runner):
+            out, saved = runner.forward(pose)
+            ctx.saved = saved
+            ctx.in_dtype = pose.dtype
+            return out.to(pose.dtype) if pose.dtype != torch.float32 else out
+
+        @staticmethod
+        def backward(ctx, grad_out):
+            grad = _backward(ctx.saved, grad_out, ctx.in_dtype)
+            return grad, None
+
+    class ContactMap(torch.nn.Module):
+        """nn.Module: forward(pose [B, 9 + dof]) -> GenDexGrasp contact maps [B, N] on the object's surface
+        samples (or the given points [N, 3] / normals [N, 3]), differentiable w.r.t. pose."""
+
+        def __init__(self, hand, obj, points=None, normals=None):
+            super().__init__()
+            self.runner = _ContactMapRunner(hand, obj, points, normals)
+
+        def forward(self, pose):
+            return ContactMapFunction.apply(pose, self.runner)
+
+    class HandEnergy(torch.nn.Module):
+        """nn.Module: forward(pose [B, 9 + dof]) -> DiPGrasp total energy [B] (the planner's terms and weights,
+        `options` a PlanOptions), differentiable w.r.t. pose."""
+
+        def __init__(self, hand, obj, options=None):
+            super().__init__()
+            self.runner = _EnergyRunner(hand, obj, options)
+
+        def forward(self, pose):
+            return HandEnergyFunction.apply(pose, self.runner)
+
+    globals().update(ContactMapFunction=ContactMapFunction, HandEnergyFunction=HandEnergyFunction,
+                     ContactMap=ContactMap, HandEnergy=HandEnergy)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        if name not in globals():
+            _build()
+        return globals()[name]
+    raise AttributeError(f"module 'warpgrasp.torch' has no attribute {name!r}")
+
+
+def contact_map_torch(hand, obj, pose, points=None, normals=None):
+    """Functional form of ContactMap: contact maps [B, N] of a torch pose tensor [B, 9 + dof]."""
+    return __getattr__("ContactMap")(hand, obj, points, normals)(pose)
+
+
+def hand_energy_torch(hand, obj, pose, options=None):
+    """Functional form of HandEnergy: DiPGrasp total energy [B] of a torch pose tensor [B, 9 + dof]."""
+    return __getattr__("HandEnergy")(hand, obj, options)(pose)
