@@ -25,9 +25,23 @@ from .planner import plan, optimize, final_check, evaluate_energy  # noqa: E402
 
 __version__ = "0.1.0"
 
+# Heavier parts load on first use, so `import warpgrasp` stays quick and needs neither Newton nor torch.
+_LAZY = {"validate": "warpgrasp.sim", "relax": "warpgrasp.sim", "SimOptions": "warpgrasp.sim",
+         "ValidationReport": "warpgrasp.sim", "refine": "warpgrasp.scene", "plan_in_scene": "warpgrasp.scene",
+         "contact_map": "warpgrasp.contact_maps", "fit_contact_map": "warpgrasp.gendex"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'warpgrasp' has no attribute {name!r}")
+
 __all__ = [
     "load_hand", "list_hands", "load_object", "list_objects", "HandModel", "ObjectModel", "Grasps",
     "forward_kinematics", "transform_samples", "hand_samples",
     "PlanOptions", "plan", "optimize", "final_check", "evaluate_energy",
+    "validate", "relax", "SimOptions", "ValidationReport", "refine", "plan_in_scene", "contact_map", "fit_contact_map",
     "WarpGraspError", "HandDescriptionError", "HandSpecError", "ObjectError", "GraspFileError", "OptionsError",
 ]

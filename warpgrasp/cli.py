@@ -180,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # Subcommands that live beside their modules: each module has register(subparsers).
 _PLUGINS = ["warpgrasp.sim.cli", "warpgrasp.viz.cli", "warpgrasp.datasets.cli", "warpgrasp.gendex.cli",
-            "warpgrasp.scene.cli"]
+            "warpgrasp.cvae.cli", "warpgrasp.scene.cli"]
 
 
 def _register_plugins(sub) -> None:
@@ -192,8 +192,19 @@ def _register_plugins(sub) -> None:
         except ModuleNotFoundError as e:
             if e.name is not None and name.startswith(e.name):
                 continue  # that part of the package is not installed in this build
-            raise
+            _plugin_failed(name, e)
+            continue
+        except Exception as e:  # a broken plugin must not take every other command down with it
+            _plugin_failed(name, e)
+            continue
         module.register(sub)
+
+
+def _plugin_failed(name, e) -> None:
+    if os.environ.get("WARPGRASP_DEBUG", "") not in ("", "0"):
+        raise e
+    print(f"warpgrasp: warning: {name} failed to import ({type(e).__name__}: {_one_line(e)}); its commands are "
+          "unavailable (WARPGRASP_DEBUG=1 for the traceback)", file=sys.stderr)
 
 
 def _one_line(e: BaseException) -> str:

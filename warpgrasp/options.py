@@ -33,7 +33,8 @@ class PlanOptions:
     grad_clip: float = 1e3
     lr_decay: float = 0.995  # learning rates times decay^step
     # matching and contacts
-    match_max_distance: float = 0.2  # m: farther hand points are not matched (weight 0)
+    match_max_distance: float = 0.1  # m: farther hand points are not matched (no pull); bounds the BVH search
+    collision_query_distance: float = 0.02  # m: reach of the per-step collision query (deeper points are missed)
     barrier_object_points: int = 256  # object samples in the object -> hand barrier during the search (all 2048 in the check)
     fc_contacts: int = 4  # force-closure contact points per grasp (paper: 4)
     fc_nearest_fraction: float = 0.2  # picked by FPS among the nearest 20% of the hand points (paper)
@@ -51,7 +52,8 @@ class PlanOptions:
     squeeze_fraction: float = 0.15  # squeeze target: joints this fraction of the way toward the closed pose
     pregrasp_backoff: float = 0.05  # m: pre-grasp wrist backed off along the approach axis
     pregrasp_open_fraction: float = 0.5  # pre-grasp joints this fraction of the way toward the open pose
-    # batching
+    # batching and execution
+    cuda_graph: bool = True  # capture each optimiser step as a CUDA graph (off: eager launches, for profiling)
     memory_budget_mb: float = 1024.0  # planner working memory per chunk; larger batches run in chunks
 
     def __post_init__(self):
@@ -60,7 +62,7 @@ class PlanOptions:
             if not isinstance(v, (int, float)) or v != v:
                 raise OptionsError(f"PlanOptions.{f.name} must be a number, got {v!r}")
         positive = ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint", "fc_contacts",
-                    "match_max_distance", "contact_distance", "barrier_object_points", "memory_budget_mb", "grad_clip"]
+                    "match_max_distance", "collision_query_distance", "contact_distance", "barrier_object_points", "memory_budget_mb", "grad_clip"]
         for name in positive:
             if getattr(self, name) <= 0:
                 raise OptionsError(f"PlanOptions.{name} must be > 0, got {getattr(self, name)}")

@@ -25,7 +25,7 @@ from .rotations import r6_to_matrix
 from .seeds import palm_in_root, seed_poses
 from .types import HandModel, ObjectModel
 
-__all__ = ["plan", "optimize", "final_check", "evaluate_energy", "self_collision_mask", "memory_per_pose",
+__all__ = ["plan", "optimize", "final_check", "evaluate_energy", "is_valid", "self_collision_mask", "memory_per_pose",
            "search_object", "warmup", "TERMS"]
 
 TERMS = ("point_plane", "normal", "force_closure", "collision_hand", "collision_object", "joint_limit",
@@ -90,8 +90,10 @@ def search_object(obj: ObjectModel, max_faces: int = SEARCH_MESH_FACES) -> Objec
             return obj
         pts, nrm = obj.numpy_surface()
         _search_cache.clear()  # keep one: objects are usually planned one after another
+        # winding numbers only where the decimated mesh is open: normal-sign queries are several times cheaper
+        sign = ObjectModel.SIGN_NORMAL if mesh.is_watertight else ObjectModel.SIGN_WINDING
         _search_cache[key] = (obj, _make(obj.name + "_search", obj.device, mesh.vertices, mesh.faces,
-                                         ObjectModel.SIGN_WINDING, pts, nrm, obj.volume, obj.mass / max(obj.volume, 1e-12),
+                                         sign, pts, nrm, obj.volume, obj.mass / max(obj.volume, 1e-12),
                                          obj.center_of_mass, obj.inertia, obj.scale, obj.source, False, False, ()))
     return _search_cache[key][1]
 
@@ -147,7 +149,10 @@ class _Batch:
         self.dof_upper = wp.array(hand.dof_upper.astype(np.float32), dtype=float, device=d)
         self.com = wp.vec3(*obj.center_of_mass.astype(np.float32))
         self.box_lo, self.box_hi = wp.vec3(*obj.bbox_min.astype(np.float32)), wp.vec3(*obj.bbox_max.astype(np.float32))
-        self.max_dist = float(max(opt.match_max_distance, 2.0 * obj.extent))
+        self.max_dist = float(opt.match_max_distance)
+        # the collision barrier needs distances below d_hat only; deeper points are still found within this
+        self.collision_max_dist = float(max(opt.collision_query_distance, 2.0 * hand.spec.object_threshold))
+        self.check_max_dist = float(2.0 * obj.extent)
         # object -> hand barrier on the first FPS samples only (FPS order: a coarser, still even, cover)
         self.barrier_points = obj.surface_points[: min(obj.surface_count, opt.barrier_object_points)]
         self.graph = None
@@ -181,7 +186,7 @@ class _Batch:
     def collision_query(self):
         o = self.obj
         wp.launch(matching.match_near_points_kernel, dim=(self.B, self.hand.collision_count), device=self.device,
-                  inputs=[o.mesh.id, o.sign_method, self.max_dist, self.box_lo, self.box_hi,
+                  inputs=[o.mesh.id, o.sign_method, self.collision_max_dist, self.box_lo, self.box_hi,
                           self.hand.spec.object_threshold, self.col],
                   outputs=[self.col_c, self.col_cn, self.col_d], record_tape=False)
 
@@ -241,15 +246,20 @@ class _Batch:
 
     def step(self, rematch: bool):
         """One optimiser step; on CUDA the two step variants are captured as graphs once and replayed."""
-        if not wp.get_device(self.device).is_cuda:
+        if not (wp.get_device(self.device).is_cuda and self.opt.cuda_graph):
             self._step_body(rematch)
             return
         if self.graph is None:
             self.graph = {}
         if rematch not in self.graph:
+            self.graph[rematch] = None
+            self._step_body(rematch)  # first call runs eagerly: kernels are compiled and loaded outside a capture
+            return
+        if self.graph[rematch] is None:
             with wp.ScopedCapture(device=self.device) as cap:
                 self._step_body(rematch)
             self.graph[rematch] = cap.graph
+            return
         wp.capture_launch(self.graph[rematch])
 
     def run(self, steps: int, inner: int, progress=None):
@@ -363,7 +373,7 @@ def final_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: Pl
         depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
         dense, _ = transform_samples(hand, batch.link_rot, batch.link_pos, "check")
         wp.launch(checks.hand_into_object_depth_kernel, dim=(B, hand.check_count), device=d,
-                  inputs=[obj.mesh.id, obj.sign_method, batch.max_dist, batch.box_lo, batch.box_hi, dense],
+                  inputs=[obj.mesh.id, obj.sign_method, batch.check_max_dist, batch.box_lo, batch.box_hi, dense],
                   outputs=[depth_h])
         wp.launch(checks.object_into_hand_depth_kernel, dim=(B, obj.surface_count), device=d,
                   inputs=[obj.surface_points, batch.link_rot, batch.link_pos, *shapes], outputs=[depth_o])
@@ -439,16 +449,22 @@ def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, devi
     return grasps.sorted()
 
 
+def is_valid(check: dict, options: PlanOptions) -> np.ndarray:
+    """The planner's validity rule on a final_check result: bool [B]. Penetration and self-penetration within
+    limits, at least min_contact_links links touching, and two of them opposing each other."""
+    return ((check["penetration_mm"] <= options.max_penetration_mm)
+            & (check["self_penetration_mm"] <= options.max_self_penetration_mm)
+            & (check["contact_count"] >= options.min_contact_links)
+            & (check["opposition"] >= options.min_opposition))
+
+
 def _assemble(hand, obj, pose, opt) -> Grasps:
     if len(pose) == 0:
         return Grasps(hand.name, hand.dof_names, np.zeros((0, hand.pose_size)), np.zeros(0), {t: np.zeros(0) for t in TERMS},
                       np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool))
     total, terms = evaluate_energy(hand, obj, pose, opt)
     chk = final_check(hand, obj, pose, opt)
-    valid = ((chk["penetration_mm"] <= opt.max_penetration_mm)
-             & (chk["self_penetration_mm"] <= opt.max_self_penetration_mm)
-             & (chk["contact_count"] >= opt.min_contact_links)
-             & (chk["opposition"] >= opt.min_opposition))
+    valid = is_valid(chk, opt)
     terms["self_penetration_mm"] = chk["self_penetration_mm"]
     terms["opposition"] = chk["opposition"]
     return Grasps(hand.name, hand.dof_names, pose, total, terms, chk["penetration_mm"], chk["contact_count"], valid,

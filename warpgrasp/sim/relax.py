@@ -169,11 +169,7 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None) -> 
         energy, terms = None, {}
     terms = dict(terms)
     terms["self_penetration_mm"] = chk["self_penetration_mm"]
-    valid = ((chk["penetration_mm"] <= popt.max_penetration_mm)
-             & (chk["self_penetration_mm"] <= popt.max_self_penetration_mm)
-             & (chk["contact_count"] >= popt.min_contact_links))
-    if "force_closure" in terms:
-        valid &= terms["force_closure"] <= popt.max_force_closure
+    valid = planner.is_valid(chk, popt)
     pregrasp = planner.pregrasp_poses(hand, pose, popt) if src.pregrasp is not None else None
     squeeze = planner.squeeze_poses(hand, pose, popt) if src.squeeze is not None else None
     if before is None:

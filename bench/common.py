@@ -1,0 +1,88 @@
+"""Shared benchmark helpers: machine description, timing, markdown tables, atomic JSON results."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def machine(device: str) -> dict:
+    import warp as wp
+
+    import warpgrasp
+
+    info = {"python": platform.python_version(), "warp": wp.__version__, "warpgrasp": warpgrasp.__version__,
+            "device": device, "cpu": _cpu_model(), "cores": os.cpu_count()}
+    if device.startswith("cuda"):
+        d = wp.get_device(device)
+        info["gpu"] = d.name
+        info["gpu_memory_gb"] = round(d.total_memory / 2**30, 1)
+    try:
+        import newton
+
+        info["newton"] = newton.__version__
+    except Exception:
+        pass
+    return info
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def timeit(fn, repeat: int = 3, sync=None) -> float:
+    """Best wall time of `repeat` calls (s), after one warm-up call."""
+    fn()
+    if sync:
+        sync()
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        if sync:
+            sync()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def markdown(rows: list[dict], columns: list[str]) -> str:
+    head = "| " + " | ".join(columns) + " |\n|" + "|".join("---" for _ in columns) + "|\n"
+    body = "".join("| " + " | ".join(_fmt(r.get(c, "")) for c in columns) + " |\n" for r in rows)
+    return head + body
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.3g}" if abs(v) < 1000 else f"{v:,.0f}"
+    return str(v)
+
+
+def save(name: str, device: str, payload: dict) -> str:
+    """bench/results/<name>-<device>-<date>.json, written atomically."""
+    from warpgrasp.grasps import atomic_write
+
+    folder = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
+    date = datetime.date.today().isoformat()
+    path = os.path.join(folder, f"{name}-{device.replace(':', '')}-{date}.json")
+
+    def write(tmp):
+        with open(tmp, "w") as f:
+            json.dump(payload, f, indent=1, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o))
+
+    atomic_write(path, write)
+    return path

@@ -1,0 +1,171 @@
+"""A dfc-style grasp sampler: Metropolis-adjusted Langevin (MALA) over the DiPGrasp energies, in Warp.
+
+    g = mala_sample(hand, obj, num_grasps=64, seed=0)          # Grasps, valid first by energy (as plan())
+
+Differentiable Force Closure (dfc, Liu et al. RA-L 2021) and DexGraspNet (Wang et al. ICRA 2023) draw grasps from
+p(x) ~ exp(-E(x) / T) with Langevin proposals and a Metropolis-Hastings test, T annealed toward 0, instead of
+descending E. Here E is the planner's energy (warpgrasp.planner: point-to-plane distance, normal alignment,
+force closure, hand <-> object collision barriers, joint-limit barrier, finger self-collision barrier) with the
+same weights (PlanOptions), evaluated and differentiated by the planner's Warp kernels; the nearest object points
+and force-closure contacts are re-matched at every evaluation so that E is a function of the pose alone.
+
+One step, for all B chains at once (M = diag(sigma^2) per pose column, U = E / T_k):
+
+    x' = x - 1/2 M grad U(x) + M^(1/2) xi,   xi ~ N(0, I)
+    accept with probability min(1, exp(U(x) - U(x') + log q(x | x') - log q(x' | x))),
+    log q(b | a) = -1/2 |M^(-1/2) (b - a + 1/2 M grad U(a))|^2
+
+then the r6 columns are re-orthonormalised and the joints clipped to their limits (both a projection, so the chain
+is MALA on the constrained set only approximately, as in dfc / DexGraspNet). T_k = temperature *
+temperature_decay ** (k // annealing_period) (DexGraspNet's schedule); sigma is per column group (translation m,
+rotation r6 units, joint rad) and shrinks with sqrt(T_k / temperature) so the acceptance rate stays near its
+start. Seeds are the planner's collision-free seeds, so the two samplers differ only in how they move.
+
+Compared with `warpgrasp.plan` (Adam descent, 200 steps, re-matching every 10): one energy + gradient per step
+(the proposal's, reused when accepted), host round trips per step for the acceptance test; at a low final
+temperature the accepted moves end as a noisy descent, which is how dfc samples diverse grasps.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+import warp as wp
+
+from ..errors import OptionsError
+
+__all__ = ["MalaOptions", "mala_sample"]
+
+
+@dataclass(frozen=True)
+class MalaOptions:
+    steps: int = 200  # MALA steps per chain
+    temperature: float = 1.0  # T_0, in units of the planner's energy
+    temperature_decay: float = 0.8  # T_k = T_0 * decay ** (k // annealing_period)
+    annealing_period: int = 20
+    sigma_translation: float = 0.002  # m: proposal std of the wrist translation at T_0
+    sigma_rotation: float = 0.01  # r6 units
+    sigma_joint: float = 0.03  # rad (prismatic joints: scaled by their range / 1.5, as in the planner)
+    anneal_step_size: bool = True  # sigma x sqrt(T_k / T_0)
+    grad_clip: float = 1e4  # |grad U| per column is clipped here (barrier gradients can be huge)
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "anneal_step_size":
+                if not isinstance(v, bool):
+                    raise OptionsError(f"MalaOptions.anneal_step_size must be a bool, got {v!r}")
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise OptionsError(f"MalaOptions.{f.name} must be a positive number, got {v!r}")
+        if self.temperature_decay > 1:
+            raise OptionsError(f"MalaOptions.temperature_decay must be in (0, 1], got {self.temperature_decay}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def replace(self, **changes) -> "MalaOptions":
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise OptionsError(f"unknown MalaOptions fields {sorted(unknown)}")
+        return replace(self, **changes)
+
+
+class _Energy:
+    """E(x) and grad E(x) [B] / [B, D] of the planner's energy at host poses, through planner._Batch."""
+
+    def __init__(self, hand, obj, pose, popt):
+        from .. import planner
+
+        self.batch = planner._Batch(hand, obj, pose, popt, planner.self_collision_mask(hand))
+        self.weights = self.batch.weights()
+
+    def __call__(self, pose: np.ndarray):
+        b = self.batch
+        b.pose.assign(np.ascontiguousarray(pose, dtype=np.float32))
+        with wp.ScopedDevice(b.device):
+            tape = wp.Tape()
+            b.energy.zero_()
+            with tape:
+                b.kinematics()
+            b.rematch()
+            b.collision_query()
+            with tape:
+                b.energies(b.energy, self.weights)
+            tape.backward(grads={b.energy: b.ones})
+            e = b.energy.numpy().astype(np.float64)
+            g = b.pose.grad.numpy().astype(np.float64)
+            tape.zero()
+        return e, g
+
+
+def _orthonormalise(pose: np.ndarray) -> np.ndarray:
+    from ..rotations import matrix_to_r6, r6_to_matrix
+
+    out = pose.copy()
+    out[:, 3:9] = matrix_to_r6(r6_to_matrix(pose[:, 3:9]))
+    return out
+
+
+def mala_sample(hand, obj, num_grasps: int, seed: int = 0, options: MalaOptions | None = None,
+                plan_options=None, return_stats: bool = False):
+    """Sample `num_grasps` grasps by annealed MALA (module docstring). Returns Grasps (valid first, by energy, the
+    planner's final check and metadata) or (Grasps, stats) with per-step acceptance rates and temperatures."""
+    from .. import planner
+    from ..options import PlanOptions
+
+    mopt = options or MalaOptions()
+    popt = plan_options or PlanOptions()
+    if not isinstance(mopt, MalaOptions):
+        raise OptionsError(f"options must be a MalaOptions, got {type(mopt).__name__}")
+    num_grasps = int(num_grasps)
+    if num_grasps < 0:
+        raise OptionsError(f"num_grasps must be >= 0, got {num_grasps}")
+    planner._check_devices(hand, obj)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    x = planner._collision_free_seeds(hand, obj, num_grasps, rng, popt) if num_grasps else \
+        np.zeros((0, hand.pose_size))
+    B, D = x.shape
+    stats = {"acceptance": [], "temperature": []}
+    if B:
+        search = planner.search_object(obj)
+        energy = _Energy(hand, search, x, popt)
+        rng_j = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
+        sig0 = np.concatenate([np.full(3, mopt.sigma_translation), np.full(6, mopt.sigma_rotation),
+                               np.minimum(mopt.sigma_joint, mopt.sigma_joint * rng_j / 1.5)])
+        lo = np.where(np.isfinite(hand.dof_lower), hand.dof_lower, -np.inf)
+        hi = np.where(np.isfinite(hand.dof_upper), hand.dof_upper, np.inf)
+        e, g = energy(x)
+        for k in range(int(mopt.steps)):
+            T = mopt.temperature * mopt.temperature_decay ** (k // mopt.annealing_period)
+            sig = sig0 * (np.sqrt(T / mopt.temperature) if mopt.anneal_step_size else 1.0)
+            M = sig ** 2
+            gu = np.clip(np.nan_to_num(g / T, nan=0.0), -mopt.grad_clip, mopt.grad_clip)
+            xi = rng.standard_normal((B, D))
+            y = x - 0.5 * M * gu + sig * xi
+            y = _orthonormalise(y)
+            y[:, 9:] = np.clip(y[:, 9:], lo, hi)
+            ey, gy = energy(y)
+            guy = np.clip(np.nan_to_num(gy / T, nan=0.0), -mopt.grad_clip, mopt.grad_clip)
+            log_q_fwd = -0.5 * np.sum(((y - x + 0.5 * M * gu) / sig) ** 2, axis=1)
+            log_q_bwd = -0.5 * np.sum(((x - y + 0.5 * M * guy) / sig) ** 2, axis=1)
+            with np.errstate(over="ignore", invalid="ignore"):
+                log_a = (e - ey) / T + log_q_bwd - log_q_fwd
+            accept = np.isfinite(ey) & (np.log(rng.uniform(size=B) + 1e-300) < np.nan_to_num(log_a, nan=-np.inf))
+            x = np.where(accept[:, None], y, x)
+            e = np.where(accept, ey, e)
+            g = np.where(accept[:, None], gy, g)
+            stats["acceptance"].append(float(accept.mean()))
+            stats["temperature"].append(float(T))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        grasps = planner._assemble(hand, obj, x, popt)
+    grasps.metadata.update(planner._metadata(hand, obj, popt, seed, num_grasps, B, time.perf_counter() - t0))
+    grasps.metadata.update({"method": "mala", "mala_options": mopt.to_dict(),
+                            "mean_acceptance": float(np.mean(stats["acceptance"])) if stats["acceptance"] else None})
+    grasps = grasps.sorted()
+    return (grasps, stats) if return_stats else grasps

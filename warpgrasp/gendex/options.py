@@ -1,0 +1,84 @@
+"""FitOptions: every weight, step size and count of contact-map fitting (GenDexGrasp, Li et al., ICRA 2023).
+
+Sources. "code" = the authors' release github.com/tengyu-liu/GenDexGrasp, utils_model/CMapAdam.py and
+AdamGrasp.py: Adam with one learning rate 5e-3 on [t, r6, q], 300 iterations, 32 particles (random starts),
+joints initialised at lower + 0.5 * U(0, 1) * range, the palm placed ~1.2 object radii from the centre along a
+random direction facing it, E = mean |C - C_goal| + 100 * E_pen (+ a relu joint-limit term), contact map
+gamma = 2, sharpness = 10 (contact_maps.py). "ours" = chosen here on the shipped hands and objects (tuned on
+parallel_jaw / box: 16 random starts, 300 steps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+
+from ..errors import OptionsError
+
+__all__ = ["FitOptions"]
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    # energy E = weight_contact * E_c + weight_penetration * E_pen + weight_joint_limit * E_joint (+ self)
+    contact_loss: str = "l1"  # "l1": mean |C - C_t| (code; fits better here); "l2": mean (C - C_t)^2
+    weight_contact: float = 1.0
+    weight_penetration: float = 100.0  # code: 100 x E_pen, E_pen the mean depth (m) over the hand samples
+    penetration_margin: float = 0.002  # m (ours): depth counted from 2 mm outside, so fits stay <= 1 mm in
+    penetration_object_points: int = 512  # object samples in the object -> hand term (first FPS samples; ours)
+    weight_joint_limit: float = 1.0  # DiPGrasp joint barrier (code used relu outside the limits)
+    joint_margin_fraction: float = 0.05  # barrier active within 5% of the range of each limit (ours)
+    weight_self_collision: float = 0.0  # DiPGrasp finger self-collision barrier; 0 = off (code had none)
+    # Adam per group (code: 5e-3 for every column), no decay (code: plain Adam)
+    steps: int = 300  # code: max_iter 300
+    lr_translation: float = 5e-3  # m
+    lr_rotation: float = 0.02  # r6 units (~rad); code 5e-3, ours: 4x turns starts around in 300 steps
+    lr_joint: float = 5e-3  # rad (prismatic joints: scaled by range / 1.5, as in the planner)
+    beta1: float = 0.9
+    beta2: float = 0.99  # ours (Adam default 0.999): forgets the penetration spikes of the approach faster
+    adam_eps: float = 1e-8
+    grad_clip: float = 1e3
+    lr_decay: float = 1.0
+    # random starts (code: 32 particles)
+    num_starts: int = 32
+    start_distance_scale: float = 1.2  # palm at this times the object's support radius along the start direction
+    start_distance_offset: float = 0.0  # m, added to that distance
+    joint_init: str = "random"  # "random": lower + joint_init_scale * U(0, 1) * range (code); "open": open pose
+    joint_init_scale: float = 0.5
+    # final check (planner.final_check): valid = penetration <= max_penetration_mm and >= min_contact_links
+    contact_distance: float = 0.005  # m
+    max_penetration_mm: float = 1.0
+    min_contact_links: int = 2
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("contact_loss", "joint_init"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
+                raise OptionsError(f"FitOptions.{f.name} must be a number, got {v!r}")
+        if self.contact_loss not in ("l1", "l2"):
+            raise OptionsError(f"FitOptions.contact_loss must be 'l1' or 'l2', got {self.contact_loss!r}")
+        if self.joint_init not in ("random", "open"):
+            raise OptionsError(f"FitOptions.joint_init must be 'random' or 'open', got {self.joint_init!r}")
+        for name in ["steps", "lr_translation", "lr_rotation", "lr_joint", "num_starts", "grad_clip",
+                     "penetration_object_points", "start_distance_scale", "contact_distance"]:
+            if getattr(self, name) <= 0:
+                raise OptionsError(f"FitOptions.{name} must be > 0, got {getattr(self, name)}")
+        for name in ["weight_contact", "weight_penetration", "weight_joint_limit", "weight_self_collision",
+                     "penetration_margin", "max_penetration_mm", "min_contact_links"]:
+            if getattr(self, name) < 0:
+                raise OptionsError(f"FitOptions.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ["joint_margin_fraction", "joint_init_scale"]:
+            if not 0 <= getattr(self, name) <= 1:
+                raise OptionsError(f"FitOptions.{name} must be within [0, 1], got {getattr(self, name)}")
+        if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
+            raise OptionsError("FitOptions: beta1, beta2 must be in (0, 1) and lr_decay in (0, 1]")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def replace(self, **changes) -> "FitOptions":
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise OptionsError(f"unknown FitOptions fields {sorted(unknown)}")
+        return replace(self, **changes)
