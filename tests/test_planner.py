@@ -110,3 +110,77 @@ def test_self_collision_mask_exempts_neighbours():
     assert mask.sum() > 0
     assert np.all(np.diag(mask) == 0)
     assert idx  # names resolved
+
+
+# ---------------------------------------------------------------------------------------- reliability
+
+
+def test_same_seed_same_validation_report_on_cpu():
+    from warpgrasp.sim import SimOptions, validate
+
+    hand, obj = _load("parallel_jaw", "cube")
+    g = wg.plan(hand, obj, 4, seed=3, options=wg.PlanOptions(outer_steps=2, inner_steps=5))
+    sim = SimOptions(settle_time=0.05, push_time=0.05)
+    a = validate(hand, obj, g, device="cpu", options=sim).to_dict()
+    b = validate(hand, obj, g, device="cpu", options=sim).to_dict()
+    for timing in ("seconds", "grasps_per_second"):
+        a.pop(timing), b.pop(timing)
+    assert a == b
+
+
+def test_chunking_does_not_change_the_grasps():
+    hand, obj = _load("parallel_jaw", "can")
+    opts = wg.PlanOptions(outer_steps=2, inner_steps=3)
+    whole = wg.plan(hand, obj, 6, seed=5, options=opts)
+    from warpgrasp.planner import memory_per_pose
+
+    tiny = memory_per_pose(hand, opts) * 2 / 2**20  # 2 grasps per chunk
+    chunked = wg.plan(hand, obj, 6, seed=5, options=opts.replace(memory_budget_mb=tiny))
+    np.testing.assert_array_equal(whole.pose, chunked.pose)
+
+
+def test_more_than_max_grasps_is_refused_up_front_with_its_cost():
+    hand, obj = _load("parallel_jaw", "cube")
+    with pytest.raises(OptionsError, match=r"num_grasps=10000000 exceeds PlanOptions\.max_grasps=1000000: .* GB .*days"):
+        wg.plan(hand, obj, 10**7)
+    with pytest.raises(OptionsError, match="max_grasps=10"):
+        wg.plan(hand, obj, 11, options=wg.PlanOptions(max_grasps=10))
+    with pytest.raises(OptionsError, match="whole number"):
+        wg.plan(hand, obj, 2.5)
+
+
+def _interrupt_second_chunk(monkeypatch):
+    from warpgrasp import planner
+
+    calls = []
+    run = planner._Batch.run
+
+    def run_then_interrupt(self, *a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return run(self, *a, **k)
+
+    monkeypatch.setattr(planner._Batch, "run", run_then_interrupt)
+    monkeypatch.setattr(planner, "_chunk_size", lambda *a: 2)
+
+
+def test_ctrl_c_returns_the_finished_chunks(monkeypatch):
+    hand, obj = _load("parallel_jaw", "cube")
+    _interrupt_second_chunk(monkeypatch)
+    g = wg.plan(hand, obj, 6, seed=0, options=wg.PlanOptions(outer_steps=1, inner_steps=2))
+    assert len(g) == 2 and g.metadata["interrupted"] is True and g.metadata["completed"] == 2
+    assert g.valid is not None and g.energy is not None
+
+
+def test_cli_plan_saves_what_is_done_on_ctrl_c(monkeypatch, tmp_path, capsys):
+    from warpgrasp import cli
+
+    _interrupt_second_chunk(monkeypatch)
+    out = tmp_path / "g.npz"
+    rc = cli.main(["plan", "--hand", "parallel_jaw", "--object", "cube", "--num", "6", "--steps", "2",
+                   "--out", str(out), "--device", "cpu"])
+    err = capsys.readouterr().err
+    assert rc == 130 and "interrupted; saved the 2 grasps finished of 6" in err
+    g = wg.Grasps.load(out)
+    assert len(g) == 2 and g.metadata["interrupted"] is True

@@ -131,11 +131,18 @@ def _cmd_plan(args) -> int:
                "num_valid": n_valid, "seconds": round(seconds, 3), "load_seconds": round(t1 - t0, 3),
                "valid_grasps_per_second": round(n_valid / max(seconds, 1e-9), 3), "device": hand.device,
                "out": args.out}
+    interrupted = bool(grasps.metadata.get("interrupted"))
+    if interrupted:
+        summary["interrupted"] = True
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"{hand.name} on {obj.name}: {n_valid}/{len(grasps)} valid in {seconds:.1f} s "
               f"({summary['valid_grasps_per_second']:.2f} valid grasps/s, {hand.device}) -> {args.out}")
+    if interrupted:  # Ctrl-C: plan() returned the finished chunks, saved above
+        print(f"warpgrasp plan: interrupted; saved the {len(grasps)} grasps finished of {args.num} to {args.out}",
+              file=sys.stderr)
+        return 130
     return 0
 
 

@@ -130,6 +130,12 @@ class Grasps:
             pose = data["pose"]
         except Exception as e:
             raise GraspFileError(f"{path}: not a warpgrasp grasp file ({e})") from e
+        if not isinstance(meta, dict):
+            raise GraspFileError(f"{path}: not a warpgrasp grasp file (metadata is a {type(meta).__name__}, not a mapping)")
+        if pose.dtype.kind not in "fiu":
+            raise GraspFileError(f"{path}: 'pose' holds {pose.dtype} values; grasp poses must be numbers")
+        if pose.ndim != 2:
+            raise GraspFileError(f"{path}: 'pose' has shape {tuple(pose.shape)}; grasp poses must be [B, 9 + dof]")
         dof_names = tuple(meta.get("dof_names", ()))
         if hand is not None:
             if pose.ndim != 2 or pose.shape[1] != hand.pose_size:

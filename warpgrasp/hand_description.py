@@ -83,11 +83,24 @@ def read_description(path: str) -> HandDescription:
     raise HandDescriptionError(f"{path}: unknown hand description format '{ext}'; use a .urdf or an MJCF .xml file")
 
 
-def _root_tag(path: str) -> str:
+def _parse_xml(path: str):
     try:
-        return ET.parse(path).getroot().tag
+        return ET.parse(path).getroot()
     except ET.ParseError as e:
         raise HandDescriptionError(f"{path}: not valid XML ({e})") from e
+
+
+def _root_tag(path: str) -> str:
+    return _parse_xml(path).tag
+
+
+def _floats(text, count: int):
+    """`count` finite floats from a URDF attribute, or None when the text is not that."""
+    try:
+        v = np.array([float(x) for x in str(text).split()])
+    except ValueError:
+        return None
+    return v if v.shape == (count,) and np.all(np.isfinite(v)) else None
 
 
 # ----------------------------------------------------------------------------------------------------------- URDF
@@ -106,7 +119,7 @@ def _xyz_rpy(xyz, rpy) -> np.ndarray:
 
 def _check_urdf_xml(path: str) -> None:
     """Checks yourdfpy does not make itself: joint types and axes, with the element named."""
-    root = ET.parse(path).getroot()
+    root = _parse_xml(path)
     if root.tag != "robot":
         raise HandDescriptionError(f"{path}: a URDF must have a <robot> root element, found <{root.tag}>")
     for j in root.findall("joint"):
@@ -116,15 +129,26 @@ def _check_urdf_xml(path: str) -> None:
             raise HandDescriptionError(f"{path}: joint '{name}' has unsupported type '{kind}' (supported: {supported})")
         axis = j.find("axis")
         if kind != "fixed" and axis is not None:
-            xyz = np.array([float(v) for v in axis.get("xyz", "1 0 0").split()])
-            if xyz.shape != (3,) or not np.all(np.isfinite(xyz)) or np.linalg.norm(xyz) < 1e-9:
+            xyz = _floats(axis.get("xyz", "1 0 0"), 3)
+            if xyz is None or np.linalg.norm(xyz) < 1e-9:
                 raise HandDescriptionError(f"{path}: joint '{name}' has a zero-length or invalid axis {axis.get('xyz')}")
+        origin = j.find("origin")
+        if origin is not None:
+            for key in ("xyz", "rpy"):
+                if origin.get(key) is not None and _floats(origin.get(key), 3) is None:
+                    raise HandDescriptionError(f"{path}: joint '{name}' has origin {key}=\"{origin.get(key)}\"; "
+                                               "it must be 3 finite numbers (no NaN / inf)")
         limit = j.find("limit")
         if kind in ("revolute", "prismatic"):
             if limit is None or limit.get("lower") is None or limit.get("upper") is None:
                 raise HandDescriptionError(f"{path}: {kind} joint '{name}' needs <limit lower=.. upper=..>")
-            lo, hi = float(limit.get("lower")), float(limit.get("upper"))
-            if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
+            lo, hi = _floats(limit.get("lower"), 1), _floats(limit.get("upper"), 1)
+            if lo is None or hi is None:
+                raise HandDescriptionError(
+                    f"{path}: joint '{name}' has limits lower='{limit.get('lower')}', upper='{limit.get('upper')}': "
+                    "each must be a finite number (use type=\"continuous\" for an unlimited revolute joint)")
+            lo, hi = float(lo[0]), float(hi[0])
+            if lo > hi:
                 raise HandDescriptionError(f"{path}: joint '{name}' has limits lower={lo} > upper={hi}")
 
 
@@ -158,14 +182,17 @@ def _load_mesh_file(path: str, scale, where: str):
     import trimesh
 
     try:
-        m = trimesh.load(path, force="mesh", process=True)
+        m = trimesh.load(path, force="mesh", process=False)  # processing would drop NaN vertices silently
     except Exception as e:  # trimesh raises many types
         raise HandDescriptionError(f"{where}: cannot read mesh file '{path}': {e}") from e
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
         raise HandDescriptionError(f"{where}: mesh file '{path}' holds no triangles")
+    if not np.all(np.isfinite(np.asarray(m.vertices))):
+        raise HandDescriptionError(f"{where}: mesh file '{path}' has NaN or infinite vertices")
+    m.process()
     v = np.asarray(m.vertices, dtype=np.float64) * np.asarray(scale, dtype=np.float64)
     if not np.all(np.isfinite(v)):
-        raise HandDescriptionError(f"{where}: mesh file '{path}' has NaN or infinite vertices")
+        raise HandDescriptionError(f"{where}: mesh file '{path}' has NaN or infinite vertices (after scale {scale})")
     return v, np.asarray(m.faces, dtype=np.int64)
 
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import warnings
+
 import numpy as np
 import warp as wp
 
@@ -96,6 +98,11 @@ def load_hand(name_or_path, spec=None, device=None) -> HandModel:
 
 def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandModel:
     dof_joints = [j for j in desc.joints if j.kind != "fixed" and j.mimic is None]
+    if not dof_joints:
+        raise HandDescriptionError(f"{desc.path}: the hand has no movable joints (all {len(desc.joints)} joints are "
+                                   "fixed); a hand needs at least one revolute, continuous or prismatic joint")
+    for note in desc.notes:  # simplifications made while reading (dropped free joint, tessellated geoms, ...)
+        warnings.warn(f"hand '{desc.name}': {note}", stacklevel=3)
     dof_names = tuple(j.name for j in dof_joints)
     lower = np.array([j.lower for j in dof_joints], dtype=np.float64)
     upper = np.array([j.upper for j in dof_joints], dtype=np.float64)

@@ -31,8 +31,9 @@ def check_pose(hand: HandModel, pose: np.ndarray, what: str = "pose") -> np.ndar
     a1, a2 = r6[:, :3], r6[:, 3:]
     n1 = np.linalg.norm(a1, axis=1)
     cr = np.linalg.norm(np.cross(a1, a2), axis=1)
-    if np.any(n1 < 1e-9) or np.any(cr < 1e-9 * np.maximum(n1 * np.linalg.norm(a2, axis=1), 1e-30)):
-        bad = int(np.argwhere((n1 < 1e-9) | (cr < 1e-12))[0, 0])
+    degenerate = (n1 < 1e-9) | (cr < 1e-9 * np.maximum(n1 * np.linalg.norm(a2, axis=1), 1e-30))
+    if np.any(degenerate):
+        bad = int(np.flatnonzero(degenerate)[0])
         raise GraspFileError(f"{what} row {bad}: the rotation part (columns 3..8) is degenerate (zero or parallel vectors)")
     return pose
 

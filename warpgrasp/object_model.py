@@ -47,7 +47,8 @@ def load_object(path_or_trimesh, scale: float = 1.0, device=None, num_samples: i
 
     Repairs (each reported with a warning): duplicate / zero-area faces removed, normals made consistent and
     outward, holes filled where trimesh can. A mesh that stays open is accepted; inside/outside is then
-    decided by the generalised winding number (README, "Objects").
+    decided by the generalised winding number (README, "Objects"). Empty meshes, NaN / infinite vertices, meshes
+    with no area and flat meshes (all vertices in one plane: no volume) raise ObjectError.
     """
     import trimesh
 
@@ -89,16 +90,26 @@ def load_object(path_or_trimesh, scale: float = 1.0, device=None, num_samples: i
     if len(mesh.faces) < n_before:
         notes.append(f"removed {n_before - len(mesh.faces)} duplicate faces")
     mesh.remove_unreferenced_vertices()
+    centred = mesh.vertices - mesh.vertices.mean(axis=0)
+    thickness = float(np.ptp(centred @ np.linalg.svd(centred, full_matrices=False)[2][-1]))
+    if thickness <= 1e-6 * max(float(np.max(mesh.extents)), 1e-12):
+        raise ObjectError(f"{source}: the mesh is flat (all {len(mesh.vertices)} vertices lie in one plane), so it "
+                          "has no volume to grasp or weigh; give it a thickness (e.g. trimesh.creation.extrude_polygon)")
     if not mesh.is_watertight:
         trimesh.repair.fill_holes(mesh)
         if mesh.is_watertight:
             notes.append("filled holes to close the mesh")
     watertight = bool(mesh.is_watertight)
     if watertight:
+        before = _face_cross(mesh)
         trimesh.repair.fix_normals(mesh)
         if mesh.volume < 0:
             mesh.invert()
+        flipped = int(np.sum(np.einsum("ij,ij->i", before, _face_cross(mesh)) < 0))
+        if flipped == len(mesh.faces):
             notes.append("inverted inward-facing normals")
+        elif flipped:
+            notes.append(f"made the winding of {flipped} faces consistent (normals outward)")
     else:
         trimesh.repair.fix_winding(mesh)
         notes.append("mesh is open: inside/outside by winding number, mass from the convex hull")
@@ -122,6 +133,12 @@ def load_object(path_or_trimesh, scale: float = 1.0, device=None, num_samples: i
     sign = ObjectModel.SIGN_NORMAL if watertight else ObjectModel.SIGN_WINDING
     return _make(name, device, mesh.vertices, mesh.faces, sign, pts, nrm, volume, density, com, inertia, scale,
                  source, False, watertight, notes, faces)
+
+
+def _face_cross(mesh) -> np.ndarray:
+    """Unnormalised face normals [F, 3] from the vertex order (trimesh's cached normals may lag a re-winding)."""
+    tri = mesh.vertices[mesh.faces]
+    return np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
 
 
 def _surface_samples(mesh, count: int, rng):
@@ -187,12 +204,16 @@ def _surfels(points: np.ndarray, normals: np.ndarray, radius: float):
 
 
 def object_from_points(points, normals=None, name: str = "points", device=None, surfel_radius=None,
-                       density: float = DEFAULT_DENSITY, num_samples: int | None = None, viewpoint=None) -> ObjectModel:
+                       density: float = DEFAULT_DENSITY, num_samples: int | None = None, viewpoint=None,
+                       closed: bool = True) -> ObjectModel:
     """An object from a point cloud [N, 3] (m) with optional normals [N, 3].
 
     Missing normals are estimated (PCA, k=16) and oriented toward `viewpoint` or away from the centroid.
-    Each point becomes a small disc (a surfel) so the same BVH queries serve meshes and clouds; inside/outside
-    is decided by the normal of the nearest point. Mass uses the convex hull volume.
+    Each point becomes a small disc (a surfel) so the same BVH queries serve meshes and clouds. Inside/outside:
+    for a cloud around the whole object (closed=True) the generalised winding number of the surfel soup; for a
+    one-sided view (closed=False) the side of the nearest point's normal. The nearest-normal rule misjudges points
+    near edges, where discs of one face overhang the next (measured: up to 12 mm false penetration, Barrett on a
+    2048-point can: 2/16 valid grasps against 14/16 with the winding number). Mass uses the convex hull volume.
     """
     from scipy.spatial import cKDTree
 
@@ -208,6 +229,11 @@ def object_from_points(points, normals=None, name: str = "points", device=None, 
                           f"{int(np.argwhere(~finite)[0, 0])}); drop them before building the object")
     if len(pts) < 4:
         raise ObjectError(f"a point cloud needs at least 4 points to define a surface, got {len(pts)}")
+    spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+    if spread[0] <= 1e-9 * np.sqrt(len(pts)):
+        raise ObjectError(f"all {len(pts)} points coincide: the point cloud has no extent")
+    if spread[1] <= 1e-6 * spread[0]:
+        raise ObjectError(f"the {len(pts)} points are collinear (on one line): a point cloud must span a surface")
     if normals is None:
         nrm = estimate_normals(pts, viewpoint=viewpoint)
     else:
@@ -234,6 +260,7 @@ def object_from_points(points, normals=None, name: str = "points", device=None, 
     ext = np.maximum(np.ptp(pts, axis=0), 1e-3)
     mass = density * volume
     inertia = np.diag(mass / 12.0 * np.array([ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[1] ** 2]))
-    obj = _make(name, device, verts, faces, ObjectModel.SIGN_CLOUD, pts[idx], nrm[idx], volume, density, com, inertia,
+    sign = ObjectModel.SIGN_WINDING if closed else ObjectModel.SIGN_CLOUD
+    obj = _make(name, device, verts, faces, sign, pts[idx], nrm[idx], volume, density, com, inertia,
                 1.0, "points", True, False, (f"surfel radius {radius * 1e3:.2f} mm",))
     return obj

@@ -55,6 +55,7 @@ class PlanOptions:
     # batching and execution
     cuda_graph: bool = True  # capture each optimiser step as a CUDA graph (off: eager launches, for profiling)
     memory_budget_mb: float = 1024.0  # planner working memory per chunk; larger batches run in chunks
+    max_grasps: int = 1_000_000  # plan() refuses more (README, "Reliability"): 10^7 would take weeks on a CPU
 
     def __post_init__(self):
         for f in fields(self):
@@ -62,7 +63,8 @@ class PlanOptions:
             if not isinstance(v, (int, float)) or v != v:
                 raise OptionsError(f"PlanOptions.{f.name} must be a number, got {v!r}")
         positive = ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint", "fc_contacts",
-                    "match_max_distance", "collision_query_distance", "contact_distance", "barrier_object_points", "memory_budget_mb", "grad_clip"]
+                    "match_max_distance", "collision_query_distance", "contact_distance", "barrier_object_points", "memory_budget_mb", "grad_clip",
+                    "max_grasps"]
         for name in positive:
             if getattr(self, name) <= 0:
                 raise OptionsError(f"PlanOptions.{name} must be > 0, got {getattr(self, name)}")

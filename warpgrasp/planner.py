@@ -107,7 +107,8 @@ def memory_per_pose(hand: HandModel, options: PlanOptions | None = None) -> int:
     surface = P * (12 + 12) * f * 2 + P * (12 + 12 + 4) * f
     collision = Q * (12 + 12) * f * 2 + Q * (12 + 12 + 4) * f
     pose = D * f * 4  # pose, grad, m, v
-    return link + surface + collision + pose + K * 4 + len(TERMS) * f * 2 + 24 * f
+    check = hand.check_count * 12 * 2 + L * 16  # final_check adds dense samples and per-link contact buffers
+    return link + surface + collision + pose + check + K * 4 + len(TERMS) * f * 2 + 24 * f
 
 
 class _Batch:
@@ -305,7 +306,7 @@ def optimize(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanO
     opt = options or PlanOptions()
     pose = check_pose(hand, pose)
     _check_devices(hand, obj)
-    steps = opt.total_steps if steps is None else int(steps)
+    steps = opt.total_steps if steps is None else _whole_number(steps, "steps")
     search = search_object(obj)
     mask = self_collision_mask(hand)
     per_chunk = _chunk_size(hand, opt, hand.device)
@@ -318,6 +319,50 @@ def optimize(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanO
     if bar:
         bar.close()
     return out
+
+
+def _whole_number(value, name: str) -> int:
+    """A count given by the caller: an int (or a float / numpy number with no fraction) >= 0."""
+    try:
+        ok = not isinstance(value, bool) and float(value) == int(value)
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise OptionsError(f"{name} must be a whole number, got {value!r}")
+    if int(value) < 0:
+        raise OptionsError(f"{name} must be >= 0, got {int(value)}")
+    return int(value)
+
+
+def _check_size(hand, opt, num_grasps: int) -> None:
+    """Refuse a plan above PlanOptions.max_grasps up front, saying what it would cost."""
+    if num_grasps <= opt.max_grasps:
+        return
+    per = memory_per_pose(hand, opt)
+    chunks = -(-num_grasps // _chunk_size(hand, opt, hand.device))
+    cost = (f"it would need {num_grasps * per / 2**30:.1f} GB of working memory in all (run as {chunks} chunks of "
+            f"PlanOptions.memory_budget_mb={opt.memory_budget_mb:g} MB)")
+    if not wp.get_device(hand.device).is_cuda:
+        # ~1,000 grasp-steps/s: an 8-DOF hand on a 2-core CPU (bench/results, plan-barrett-cpu)
+        hours = num_grasps * opt.total_steps / 1000.0 / 3600.0
+        took = f"{hours:.1f} hours" if hours < 48 else f"{hours / 24:.0f} days"
+        cost += f" and roughly {took} on a CPU at ~1,000 grasp-steps/s ({opt.total_steps} steps per grasp)"
+    raise OptionsError(f"num_grasps={num_grasps} exceeds PlanOptions.max_grasps={opt.max_grasps}: {cost}. Plan in "
+                       "several calls (different seeds), or raise max_grasps if you mean it")
+
+
+def _optimize_chunks(hand, obj, seeds, opt, progress):
+    """optimize() chunk by chunk: (poses of the finished chunks, interrupted). Ctrl-C (KeyboardInterrupt) keeps
+    the finished chunks, so a long plan() returns what it has; with none finished it propagates."""
+    done = []
+    try:
+        for a, b in _chunks(len(seeds), _chunk_size(hand, opt, hand.device)):
+            done.append(optimize(hand, obj, seeds[a:b], opt, progress=progress))
+    except KeyboardInterrupt:
+        if not done:
+            raise
+        return np.concatenate(done), True
+    return np.concatenate(done), False
 
 
 def _progress(progress, total, desc):
@@ -429,13 +474,14 @@ def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, devi
     """Plan `num_grasps` grasps of `hand` on `obj` (DiPGrasp). Returns all of them, valid first, by energy.
 
     device: must match the models' device when given (load both with device=...).
+    num_grasps above options.max_grasps is refused (OptionsError with the memory and time it would need).
+    Ctrl-C during the search returns the chunks already optimised, with metadata["interrupted"] = True.
     """
     opt = options or PlanOptions()
     if not isinstance(opt, PlanOptions):
         raise OptionsError(f"options must be a PlanOptions, got {type(opt).__name__}")
-    num_grasps = int(num_grasps)
-    if num_grasps < 0:
-        raise OptionsError(f"num_grasps must be >= 0, got {num_grasps}")
+    num_grasps = _whole_number(num_grasps, "num_grasps")
+    _check_size(hand, opt, num_grasps)
     if device is not None and resolve_device(device) != hand.device:
         raise OptionsError(f"device '{device}' differs from the hand's '{hand.device}'; load the hand and object with "
                            f"device='{device}'")
@@ -443,9 +489,11 @@ def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, devi
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     seeds = _collision_free_seeds(hand, obj, num_grasps, rng, opt) if num_grasps else np.zeros((0, hand.pose_size))
-    pose = optimize(hand, obj, seeds, opt, progress=progress) if len(seeds) else seeds
+    pose, interrupted = _optimize_chunks(hand, obj, seeds, opt, progress) if len(seeds) else (seeds, False)
     grasps = _assemble(hand, obj, pose, opt)
     grasps.metadata.update(_metadata(hand, obj, opt, seed, num_grasps, len(seeds), time.perf_counter() - t0))
+    if interrupted:  # Ctrl-C during the search: the finished chunks only
+        grasps.metadata.update(interrupted=True, completed=len(pose))
     return grasps.sorted()
 
 

@@ -142,7 +142,8 @@ class ObjectModel:
     mesh: wp.Mesh  # BVH for closest-point and inside/outside queries
     vertices: np.ndarray  # float64 [V, 3], m (scale applied)
     faces: np.ndarray  # int64 [F, 3]
-    sign_method: int  # how inside is decided: 0 normal (watertight), 1 winding number (open mesh), 2 cloud normals
+    sign_method: int  # how inside is decided: 0 normal (watertight), 1 winding number (open mesh, closed cloud),
+    # 2 nearest cloud normal (one-sided views)
     surface_points: wp.array  # vec3 [N], m: FPS samples of the surface
     surface_normals: wp.array  # vec3 [N], unit, outward
     bbox_min: np.ndarray  # float64 [3], m
@@ -177,11 +178,12 @@ class ObjectModel:
 
     @staticmethod
     def from_points(points, normals=None, name: str = "points", device=None, surfel_radius=None,
-                    density: float = 500.0, num_samples: int | None = None):
+                    density: float = 500.0, num_samples: int | None = None, viewpoint=None, closed: bool = True):
+        """See warpgrasp.object_model.object_from_points."""
         from .object_model import object_from_points
 
         return object_from_points(points, normals, name=name, device=device, surfel_radius=surfel_radius,
-                                  density=density, num_samples=num_samples)
+                                  density=density, num_samples=num_samples, viewpoint=viewpoint, closed=closed)
 
     def __repr__(self) -> str:
         kind = "cloud" if self.is_cloud else ("mesh" if self.watertight else "open mesh")
