@@ -111,6 +111,24 @@ def memory_per_pose(hand: HandModel, options: PlanOptions | None = None) -> int:
     return link + surface + collision + pose + check + K * 4 + len(TERMS) * f * 2 + 24 * f
 
 
+def adam_groups(hand: HandModel, lr_translation: float, lr_rotation: float, lr_joint: float):
+    """Device arrays for the Adam kernel: per-column rates [D], projection bounds [D] and the joint limits [dof].
+
+    Prismatic joints move metres, not radians: their rate is scaled down with their range.
+    """
+    d = hand.device
+    lr = np.concatenate([np.full(3, lr_translation), np.full(6, lr_rotation), np.full(hand.dof, lr_joint)])
+    span = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
+    lr[9:] = np.minimum(lr[9:], lr_joint * span / 1.5)
+    lo = np.concatenate([np.full(9, -1e30), np.where(np.isfinite(hand.dof_lower), hand.dof_lower, -1e30)])
+    hi = np.concatenate([np.full(9, 1e30), np.where(np.isfinite(hand.dof_upper), hand.dof_upper, 1e30)])
+
+    def arr(a):
+        return wp.array(np.asarray(a, dtype=np.float32), dtype=float, device=d)
+
+    return arr(lr), arr(lo), arr(hi), arr(hand.dof_lower), arr(hand.dof_upper)
+
+
 class _Batch:
     """Device buffers of one chunk of B grasps; `step()` advances all of them by one optimiser step."""
 
@@ -137,17 +155,8 @@ class _Batch:
         self.active = wp.ones(B, dtype=int, device=d)
         self.counter = wp.zeros(1, dtype=int, device=d)
         self.pair_mask = wp.array(pair_mask, dtype=int, device=d)
-        lr = np.concatenate([np.full(3, opt.lr_translation), np.full(6, opt.lr_rotation), np.full(hand.dof, opt.lr_joint)])
-        # prismatic joints move metres, not radians: scale their rate by the joint range
-        rng = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
-        lr[9:] = np.minimum(lr[9:], opt.lr_joint * rng / 1.5)
-        lo = np.concatenate([np.full(9, -1e30), np.where(np.isfinite(hand.dof_lower), hand.dof_lower, -1e30)])
-        hi = np.concatenate([np.full(9, 1e30), np.where(np.isfinite(hand.dof_upper), hand.dof_upper, 1e30)])
-        self.lr = wp.array(lr.astype(np.float32), dtype=float, device=d)
-        self.lower = wp.array(lo.astype(np.float32), dtype=float, device=d)
-        self.upper = wp.array(hi.astype(np.float32), dtype=float, device=d)
-        self.dof_lower = wp.array(hand.dof_lower.astype(np.float32), dtype=float, device=d)
-        self.dof_upper = wp.array(hand.dof_upper.astype(np.float32), dtype=float, device=d)
+        self.lr, self.lower, self.upper, self.dof_lower, self.dof_upper = adam_groups(
+            hand, opt.lr_translation, opt.lr_rotation, opt.lr_joint)
         self.com = wp.vec3(*obj.center_of_mass.astype(np.float32))
         self.box_lo, self.box_hi = wp.vec3(*obj.bbox_min.astype(np.float32)), wp.vec3(*obj.bbox_max.astype(np.float32))
         self.max_dist = float(opt.match_max_distance)

@@ -99,17 +99,10 @@ class _FitBatch:
         self.active = wp.ones(B, dtype=int, device=d)
         self.counter = wp.zeros(1, dtype=int, device=d)
         self.pair_mask = None if pair_mask is None else wp.array(pair_mask, dtype=int, device=d)
-        lr = np.concatenate([np.full(3, opt.lr_translation), np.full(6, opt.lr_rotation),
-                             np.full(hand.dof, opt.lr_joint)])
-        rng = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
-        lr[9:] = np.minimum(lr[9:], opt.lr_joint * rng / 1.5)  # prismatic joints move metres (as the planner)
-        lo = np.concatenate([np.full(9, -1e30), np.where(np.isfinite(hand.dof_lower), hand.dof_lower, -1e30)])
-        hi = np.concatenate([np.full(9, 1e30), np.where(np.isfinite(hand.dof_upper), hand.dof_upper, 1e30)])
-        self.lr = wp.array(lr.astype(np.float32), dtype=float, device=d)
-        self.lower = wp.array(lo.astype(np.float32), dtype=float, device=d)
-        self.upper = wp.array(hi.astype(np.float32), dtype=float, device=d)
-        self.dof_lower = wp.array(hand.dof_lower.astype(np.float32), dtype=float, device=d)
-        self.dof_upper = wp.array(hand.dof_upper.astype(np.float32), dtype=float, device=d)
+        from ..planner import adam_groups
+
+        self.lr, self.lower, self.upper, self.dof_lower, self.dof_upper = adam_groups(
+            hand, opt.lr_translation, opt.lr_rotation, opt.lr_joint)
         self.max_dist = float(max(0.2, 2.0 * obj.extent))
         self.pen_points = obj.surface_points[: min(obj.surface_count, opt.penetration_object_points)]
         self.loss = ck.LOSS_L1 if opt.contact_loss == "l1" else ck.LOSS_L2
