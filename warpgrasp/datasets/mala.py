@@ -9,17 +9,21 @@ force closure, hand <-> object collision barriers, joint-limit barrier, finger s
 same weights (PlanOptions), evaluated and differentiated by the planner's Warp kernels; the nearest object points
 and force-closure contacts are re-matched at every evaluation so that E is a function of the pose alone.
 
-One step, for all B chains at once (M = diag(sigma^2) per pose column, U = E / T_k):
+One step, for all B chains at once (U = E / T_k, a diagonal preconditioner P frozen within the step):
 
-    x' = x - 1/2 M grad U(x) + M^(1/2) xi,   xi ~ N(0, I)
+    v  <- rho v + (1 - rho) grad E(x)^2                      (RMSProp statistics, as DexGraspNet's annealer)
+    P   = 2 eta T_k / (sqrt(v) + eps)                         (eta per column group: translation m, r6, joint rad)
+    x'  = x - 1/2 P grad U(x) + P^(1/2) xi,   xi ~ N(0, I)   (= x - eta grad E / (sqrt(v) + eps) + noise)
     accept with probability min(1, exp(U(x) - U(x') + log q(x | x') - log q(x' | x))),
-    log q(b | a) = -1/2 |M^(-1/2) (b - a + 1/2 M grad U(a))|^2
+    log q(b | a) = -1/2 |P^(-1/2) (b - a + 1/2 P grad U(a))|^2
 
-then the r6 columns are re-orthonormalised and the joints clipped to their limits (both a projection, so the chain
-is MALA on the constrained set only approximately, as in dfc / DexGraspNet). T_k = temperature *
-temperature_decay ** (k // annealing_period) (DexGraspNet's schedule); sigma is per column group (translation m,
-rotation r6 units, joint rad) and shrinks with sqrt(T_k / temperature) so the acceptance rate stays near its
-start. Seeds are the planner's collision-free seeds, so the two samplers differ only in how they move.
+i.e. preconditioned MALA (pSGLD's preconditioner, Li et al. AAAI 2016) with an exact Metropolis test for the frozen
+P: plain MALA (P = sigma^2 I) on these energies needs steps below T / |grad E| (the barriers' gradients reach
+1e3-1e4) and rejects everything else, which is why dfc ran tens of thousands of steps. After a step the r6
+columns are re-orthonormalised and the joints clipped to their limits (projections: the chain is MALA on the
+constrained set only approximately, as in dfc / DexGraspNet). T_k = temperature * temperature_decay **
+(k // annealing_period) and eta_k = eta * step_decay ** (k // annealing_period) (DexGraspNet's schedules). Seeds
+are the planner's collision-free seeds, so the two samplers differ only in how they move.
 
 Compared with `warpgrasp.plan` (Adam descent, 200 steps, re-matching every 10): one energy + gradient per step
 (the proposal's, reused when accepted), host round trips per step for the acceptance test; at a low final
@@ -43,26 +47,26 @@ __all__ = ["MalaOptions", "mala_sample"]
 @dataclass(frozen=True)
 class MalaOptions:
     steps: int = 200  # MALA steps per chain
-    temperature: float = 1.0  # T_0, in units of the planner's energy
+    temperature: float = 0.05  # T_0, in units of the planner's energy
     temperature_decay: float = 0.8  # T_k = T_0 * decay ** (k // annealing_period)
     annealing_period: int = 20
-    sigma_translation: float = 0.002  # m: proposal std of the wrist translation at T_0
-    sigma_rotation: float = 0.01  # r6 units
-    sigma_joint: float = 0.03  # rad (prismatic joints: scaled by their range / 1.5, as in the planner)
-    anneal_step_size: bool = True  # sigma x sqrt(T_k / T_0)
-    grad_clip: float = 1e4  # |grad U| per column is clipped here (barrier gradients can be huge)
+    eta_translation: float = 0.002  # m: drift step of the wrist translation (RMS-normalised gradient)
+    eta_rotation: float = 0.01  # r6 units
+    eta_joint: float = 0.03  # rad (prismatic joints: scaled by their range / 1.5, as in the planner)
+    step_decay: float = 0.95  # eta_k = eta * step_decay ** (k // annealing_period)
+    rms_decay: float = 0.9  # rho of the RMSProp statistics
+    rms_eps: float = 1e-6
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "anneal_step_size":
-                if not isinstance(v, bool):
-                    raise OptionsError(f"MalaOptions.anneal_step_size must be a bool, got {v!r}")
-                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
                 raise OptionsError(f"MalaOptions.{f.name} must be a positive number, got {v!r}")
-        if self.temperature_decay > 1:
-            raise OptionsError(f"MalaOptions.temperature_decay must be in (0, 1], got {self.temperature_decay}")
+        for name in ("temperature_decay", "step_decay"):
+            if getattr(self, name) > 1:
+                raise OptionsError(f"MalaOptions.{name} must be in (0, 1], got {getattr(self, name)}")
+        if self.rms_decay >= 1:
+            raise OptionsError(f"MalaOptions.rms_decay must be in (0, 1), got {self.rms_decay}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -135,24 +139,26 @@ def mala_sample(hand, obj, num_grasps: int, seed: int = 0, options: MalaOptions 
         search = planner.search_object(obj)
         energy = _Energy(hand, search, x, popt)
         rng_j = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
-        sig0 = np.concatenate([np.full(3, mopt.sigma_translation), np.full(6, mopt.sigma_rotation),
-                               np.minimum(mopt.sigma_joint, mopt.sigma_joint * rng_j / 1.5)])
+        eta0 = np.concatenate([np.full(3, mopt.eta_translation), np.full(6, mopt.eta_rotation),
+                               np.minimum(mopt.eta_joint, mopt.eta_joint * rng_j / 1.5)])
         lo = np.where(np.isfinite(hand.dof_lower), hand.dof_lower, -np.inf)
         hi = np.where(np.isfinite(hand.dof_upper), hand.dof_upper, np.inf)
         e, g = energy(x)
+        g = np.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0)
+        v = g ** 2
         for k in range(int(mopt.steps)):
             T = mopt.temperature * mopt.temperature_decay ** (k // mopt.annealing_period)
-            sig = sig0 * (np.sqrt(T / mopt.temperature) if mopt.anneal_step_size else 1.0)
-            M = sig ** 2
-            gu = np.clip(np.nan_to_num(g / T, nan=0.0), -mopt.grad_clip, mopt.grad_clip)
-            xi = rng.standard_normal((B, D))
-            y = x - 0.5 * M * gu + sig * xi
+            eta = eta0 * mopt.step_decay ** (k // mopt.annealing_period)
+            v = mopt.rms_decay * v + (1.0 - mopt.rms_decay) * g ** 2
+            P = 2.0 * eta * T / (np.sqrt(v) + mopt.rms_eps)  # [B, D]
+            sq = np.sqrt(P)
+            y = x - 0.5 * P * g / T + sq * rng.standard_normal((B, D))
             y = _orthonormalise(y)
             y[:, 9:] = np.clip(y[:, 9:], lo, hi)
             ey, gy = energy(y)
-            guy = np.clip(np.nan_to_num(gy / T, nan=0.0), -mopt.grad_clip, mopt.grad_clip)
-            log_q_fwd = -0.5 * np.sum(((y - x + 0.5 * M * gu) / sig) ** 2, axis=1)
-            log_q_bwd = -0.5 * np.sum(((x - y + 0.5 * M * guy) / sig) ** 2, axis=1)
+            gy = np.nan_to_num(gy, nan=0.0, posinf=0.0, neginf=0.0)
+            log_q_fwd = -0.5 * np.sum(((y - x + 0.5 * P * g / T) / sq) ** 2, axis=1)
+            log_q_bwd = -0.5 * np.sum(((x - y + 0.5 * P * gy / T) / sq) ** 2, axis=1)
             with np.errstate(over="ignore", invalid="ignore"):
                 log_a = (e - ey) / T + log_q_bwd - log_q_fwd
             accept = np.isfinite(ey) & (np.log(rng.uniform(size=B) + 1e-300) < np.nan_to_num(log_a, nan=-np.inf))

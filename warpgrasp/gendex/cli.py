@@ -96,6 +96,8 @@ def cmd_generate(args) -> int:
     hand = wg.load_hand(args.hand, device=args.device)
     obj = wg.load_object(args.object, scale=args.scale, device=hand.device)
     points = normals = None
+    if args.model is None and args.contact_map is None:
+        args.model = _shipped_model()
     if args.model is not None:
         maps = sample_maps(args.model, obj, args.num, args.seed)
     else:
@@ -136,6 +138,17 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def _shipped_model() -> str:
+    """The CVAE checkpoint that ships with the package (trained by tools/train_shipped_cvae.py)."""
+    import os
+
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "cvae", "weights",
+                        "contact_cvae.pt")
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no shipped contact-map model at {path}; pass --model or --contact-map")
+    return path
+
+
 def register(subparsers) -> None:
     """Add the `generate` subcommand to an argparse subparsers object."""
     import argparse
@@ -144,8 +157,9 @@ def register(subparsers) -> None:
                               epilog=EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
     g.add_argument("--hand", required=True, help="shipped hand name or URDF / MJCF path")
     g.add_argument("--object", required=True, help="shipped object name (box, cube, can, sphere, bottle) or mesh path")
-    src = g.add_mutually_exclusive_group(required=True)
-    src.add_argument("--model", default=None, help="contact-map CVAE checkpoint (.pt) for warpgrasp.cvae")
+    src = g.add_mutually_exclusive_group()
+    src.add_argument("--model", default=None, help="contact-map CVAE checkpoint (.pt) for warpgrasp.cvae "
+                                                   "(default: the shipped model, warpgrasp/cvae/weights)")
     src.add_argument("--contact-map", dest="contact_map", default=None,
                      help="target maps instead of a model: .npy [K, N] / [N] on the object's surface samples, or "
                           ".npz with contact_map (+ points, normals)")
