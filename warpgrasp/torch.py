@@ -135,35 +135,26 @@ def _backward(saved, grad_out, dtype):
 def _build():
     import torch
 
-    class ContactMapFunction(torch.autograd.Function):
+    class RunnerFunction(torch.autograd.Function):
+        """apply(pose [B, D], runner): the runner's Warp forward, and its tape for backward."""
+
+        @staticmethod
+        def forward(ctx, pose, runner):
+            out, saved = runner.forward(pose)
+            ctx.saved = saved
+            ctx.in_dtype = pose.dtype
+            return out.to(pose.dtype) if pose.dtype != torch.float32 else out
+
+        @staticmethod
+        def backward(ctx, grad_out):
+            grad = _backward(ctx.saved, grad_out, ctx.in_dtype)
+            return grad, None
+
+    class ContactMapFunction(RunnerFunction):
         """apply(pose [B, D], runner) -> contact maps [B, N]; runner from ContactMap (holds hand and points)."""
 
-        @staticmethod
-        def forward(ctx, pose, runner):
-            out, saved = runner.forward(pose)
-            ctx.saved = saved
-            ctx.in_dtype = pose.dtype
-            return out.to(pose.dtype) if pose.dtype != torch.float32 else out
-
-        @staticmethod
-        def backward(ctx, grad_out):
-            grad = _backward(ctx.saved, grad_out, ctx.in_dtype)
-            return grad, None
-
-    class HandEnergyFunction(torch.autograd.Function):
+    class HandEnergyFunction(RunnerFunction):
         """apply(pose [B, D], runner) -> DiPGrasp total energy [B]."""
-
-        @staticmethod
-        def forward(ctx, pose, runner):
-            out, saved = runner.forward(pose)
-            ctx.saved = saved
-            ctx.in_dtype = pose.dtype
-            return out.to(pose.dtype) if pose.dtype != torch.float32 else out
-
-        @staticmethod
-        def backward(ctx, grad_out):
-            grad = _backward(ctx.saved, grad_out, ctx.in_dtype)
-            return grad, None
 
     class ContactMap(torch.nn.Module):
         """nn.Module: forward(pose [B, 9 + dof]) -> GenDexGrasp contact maps [B, N] on the object's surface
