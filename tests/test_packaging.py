@@ -1,0 +1,27 @@
+"""The install ships every subpackage, the hands and the CVAE weights (CI tests the installed package)."""
+
+import os
+import re
+
+import pytest
+
+import warpgrasp as wg
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_every_subpackage_is_listed_in_pyproject():
+    pyproject = os.path.join(ROOT, "pyproject.toml")
+    if not os.path.isfile(pyproject):
+        pytest.skip("not a source checkout")
+    listed = set(re.findall(r'"(warpgrasp(?:\.\w+)*)"', open(pyproject).read().split("[tool.setuptools]", 1)[1]))
+    found = {"warpgrasp." + d for d in os.listdir(os.path.join(ROOT, "warpgrasp"))
+             if os.path.isfile(os.path.join(ROOT, "warpgrasp", d, "__init__.py"))}
+    assert found <= listed, f"missing from pyproject packages: {sorted(found - listed)}"
+
+
+def test_installed_package_has_hands_and_weights():
+    assert len(wg.list_hands()) == 8
+    from warpgrasp.cvae import SHIPPED_WEIGHTS
+
+    assert os.path.getsize(SHIPPED_WEIGHTS) > 100_000
