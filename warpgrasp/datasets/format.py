@@ -57,7 +57,7 @@ import zipfile
 import numpy as np
 
 from ..errors import WarpGraspError
-from ..grasps import atomic_write
+from ..grasps import _json_default, atomic_write  # one numpy-aware JSON encoder for grasp files and datasets
 
 __all__ = ["SCHEMA_VERSION", "MANIFEST", "SHARD_DIR", "DatasetError", "Dataset", "Shard", "VerifyReport",
            "open_dataset", "verify", "read_manifest", "sha256_file", "write_npz", "read_npz", "shard_name"]
@@ -89,16 +89,6 @@ def sha256_file(path: str, chunk: int = 1 << 20) -> str:
 
 def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, tuple):
-        return list(o)
-    return str(o)
 
 
 def dumps(obj, **kw) -> str:
