@@ -9,8 +9,6 @@ import platform
 import sys
 import time
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -74,7 +72,7 @@ def _fmt(v):
 
 def save(name: str, device: str, payload: dict) -> str:
     """bench/results/<name>-<device>-<date>.json, written atomically."""
-    from warpgrasp.grasps import atomic_write
+    from warpgrasp.io import atomic_write, json_default
 
     folder = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
     date = datetime.date.today().isoformat()
@@ -82,7 +80,7 @@ def save(name: str, device: str, payload: dict) -> str:
 
     def write(tmp):
         with open(tmp, "w") as f:
-            json.dump(payload, f, indent=1, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o))
+            json.dump(payload, f, indent=1, default=json_default)
 
     atomic_write(path, write)
     return path

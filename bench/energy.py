@@ -4,7 +4,7 @@ hand, object, options and poses (planner seeds: open hands just off the object s
     python bench/energy.py --device cpu --hands barrett shadow --batch 64 512
     python bench/energy.py --device cuda:0 --hands barrett shadow --batch 1024 8192 65536
 
-Warp: one planner step without the Adam update (planner._Batch: FK + samples on the tape, BVH re-match of the
+Warp: one planner step without the Adam update (warpgrasp.search.Search: FK + samples on the tape, BVH re-match of the
 surface samples and contacts, collision query, every energy, tape.backward), captured as a CUDA graph on CUDA as
 the planner does; `warp_norematch_ms` is the step without the surface re-match (the planner's 9 of 10 steps).
 The BVH is the planner's search mesh (search_object: meshes above 4000 faces decimated). Torch: FK, samples,
@@ -41,13 +41,7 @@ def warp_step(batch, rematch=True):
 
     tape = wp.Tape()
     batch.energy.zero_()
-    with tape:
-        batch.kinematics()
-    if rematch:
-        batch.rematch()
-    batch.collision_query()
-    with tape:
-        batch.energies(batch.energy, batch.weights())
+    batch.record_energy(tape, batch.energy, rematch)
     tape.backward(grads={batch.energy: batch.ones})
     tape.zero()
 
@@ -68,14 +62,14 @@ def time_warp(hand, obj, pose, opt, repeat, search=True, norematch=True):
     """(step s, step without re-match s or None, bytes per pose, energy [B]). search=False: BVH on the full mesh."""
     import warp as wp
 
-    from warpgrasp.planner import _Batch, memory_per_pose, search_object, self_collision_mask
+    from warpgrasp.object_model import search_object
+    from warpgrasp.search import Search, memory_per_pose
 
     dev = wp.get_device(hand.device)
     search = search_object(obj) if search else obj
-    mask = self_collision_mask(hand)
     wp.synchronize_device(dev)
     before = wp.get_mempool_used_mem_current(dev) if dev.is_cuda and wp.is_mempool_enabled(dev) else None
-    batch = _Batch(hand, search, pose, opt, mask)
+    batch = Search(hand, search, pose, opt)
     step = _graph_or_eager(batch, True)
     t = timeit(step, repeat, wp.synchronize)
     step_nr = _graph_or_eager(batch, False) if norematch else None

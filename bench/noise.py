@@ -117,7 +117,7 @@ def main(argv=None) -> int:
                "grasps_per_object": args.num, "steps": args.steps, "sigmas_mm": args.sigmas, "rows": rows,
                "table_markdown": table, "seconds": time.perf_counter() - t_all}
     if args.out:
-        from warpgrasp.grasps import atomic_write
+        from warpgrasp.io import atomic_write
         import json
 
         def write(tmp):
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     else:
         path = save("noise", args.device, payload)
     md = os.path.splitext(path)[0] + ".md"
-    from warpgrasp.grasps import atomic_write
+    from warpgrasp.io import atomic_write
 
     def write_md(tmp):
         with open(tmp, "w") as f:

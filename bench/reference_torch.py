@@ -127,7 +127,6 @@ class TorchReference:
                  match_chunk: int = 1 << 26):
         torch = _torch()
         from warpgrasp.options import PlanOptions
-        from warpgrasp.planner import self_collision_mask
 
         self.torch = torch
         self.hand, self.obj = hand, obj
@@ -167,7 +166,7 @@ class TorchReference:
         self.sh_R, self.sh_t, self.sh_size = T(hand.shape_rot.numpy()), T(hand.shape_pos.numpy()), T(hand.shape_size.numpy())
         self.kind_index = {k: T(np.flatnonzero(kinds == k), torch.long) for k in (0, 1, 2, 3) if np.any(kinds == k)}
         # self-collision pairs: per shape, the collision samples of links allowed to hit it
-        mask = self_collision_mask(hand)
+        mask = hand.self_collision_mask
         self.self_pairs = []
         for s in range(len(kinds)):
             q = np.flatnonzero(mask[link, self.sh_link_np[s]] != 0)
@@ -381,27 +380,26 @@ class TorchReference:
 
 
 def warp_batch(hand, obj, pose_np, options=None):
-    """A planner _Batch of pose_np [B, D] on obj (the planner's buffers and kernels)."""
+    """A search-engine state (warpgrasp.search.Search) of pose_np [B, D] on obj with the planner's terms."""
     from warpgrasp.options import PlanOptions
-    from warpgrasp.planner import _Batch, self_collision_mask
+    from warpgrasp.search import Search
 
-    return _Batch(hand, obj, np.asarray(pose_np, dtype=np.float64), options or PlanOptions(), self_collision_mask(hand))
+    return Search(hand, obj, np.asarray(pose_np, dtype=np.float64), options or PlanOptions())
 
 
 def warp_terms_and_grad(batch, correspondences=None):
-    """Unweighted Warp terms {name: [B]} and d(total)/d pose [B, D] of a _Batch. correspondences: a torch
+    """Unweighted Warp terms {name: [B]} and d(total)/d pose [B, D] of a Search. correspondences: a torch
     `match` dict to load into the batch's correspondence buffers instead of Warp's own BVH matching."""
     import warp as wp
 
-    from warpgrasp.planner import TERMS as WTERMS
+    from warpgrasp.search import PLAN_TERMS as WTERMS, TERMS
 
     with wp.ScopedDevice(batch.device):
         tape = wp.Tape()
         with tape:
             batch.kinematics()
         if correspondences is None:
-            batch.rematch()
-            batch.collision_query()
+            batch.correspond(rematch=True)
         else:
             m = {k: v.detach().cpu().numpy() for k, v in correspondences.items()}
             batch.match_y.assign(m["closest"].astype(np.float32))
@@ -413,11 +411,11 @@ def warp_terms_and_grad(batch, correspondences=None):
         terms = {}
         for name in WTERMS:
             arr = wp.zeros(batch.B, dtype=float, device=batch.device)
-            batch.energies(arr, {t: (1.0 if t == name else 0.0) for t in WTERMS})
+            TERMS[name].launch(batch, arr, 1.0)
             terms[name] = arr.numpy().astype(np.float64)
         batch.energy.zero_()
         with tape:
-            batch.energies(batch.energy, batch.weights())
+            batch.add_energies(batch.energy)
         tape.backward(grads={batch.energy: batch.ones})
         grad = batch.pose.grad.numpy().astype(np.float64)
         tape.zero()

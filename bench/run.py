@@ -310,13 +310,13 @@ def main(argv=None) -> int:
         print(f"({res['seconds']:.0f} s)", flush=True)
         doc["sections"][name] = res
     doc["seconds"] = time.perf_counter() - t_all
-    from warpgrasp.grasps import atomic_write
+    from warpgrasp.io import atomic_write, json_default
 
     out = a.out or os.path.join(HERE, "results", f"{device.replace(':', '')}-{datetime.date.today().isoformat()}.json")
 
     def write(tmp):
         with open(tmp, "w") as f:
-            json.dump(doc, f, indent=1, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o))
+            json.dump(doc, f, indent=1, default=json_default)
 
     atomic_write(out, write)
     print(f"\nwrote {out} ({doc['seconds']:.0f} s)")

@@ -2,25 +2,9 @@
 
 import warp as wp
 
-from .energies import near_link
-from .geometry import object_closest, shape_sdf
+from .geometry import object_closest
+from .hand_shapes import SHAPES_DEPTH, HandShapes, accumulate_hand_shapes
 from .matching import outside_box
-
-
-@wp.func
-def link_penetration(x: wp.vec3, R: wp.mat33, t: wp.vec3, first: int, last: int,
-                     shape_type: wp.array(dtype=int), shape_rot: wp.array(dtype=wp.mat33),
-                     shape_pos: wp.array(dtype=wp.vec3), shape_size: wp.array(dtype=wp.vec3),
-                     shape_mesh: wp.array(dtype=wp.uint64), shape_bound_radius: wp.array(dtype=float)) -> float:
-    """Depth (m, >= 0) of world point x inside the union of one posed link's shapes first..last-1."""
-    depth = float(0.0)
-    for s in range(first, last):
-        centre = t + R * shape_pos[s]
-        if wp.length(x - centre) < shape_bound_radius[s]:
-            local = wp.transpose(R * shape_rot[s]) * (x - centre)
-            d = shape_sdf(shape_type[s], shape_size[s], shape_mesh[s], local, shape_bound_radius[s])
-            depth = wp.max(depth, -d)
-    return depth
 
 
 @wp.kernel(enable_backward=False)
@@ -49,31 +33,14 @@ def object_into_hand_depth_kernel(
     object_points: wp.array(dtype=wp.vec3),
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
-    # Model:
-    shape_link: wp.array(dtype=int),
-    shape_type: wp.array(dtype=int),
-    shape_rot: wp.array(dtype=wp.mat33),
-    shape_pos: wp.array(dtype=wp.vec3),
-    shape_size: wp.array(dtype=wp.vec3),
-    shape_mesh: wp.array(dtype=wp.uint64),
-    shape_bound_radius: wp.array(dtype=float),
-    link_shape_start: wp.array(dtype=int),
-    link_bound_centre: wp.array(dtype=wp.vec3),
-    link_bound_radius: wp.array(dtype=float),
+    shapes: HandShapes,
     # outputs
     depth_out: wp.array(dtype=float),
 ):
     """Deepest object surface sample inside any hand shape, m. Launch (B, N); depth_out [B], zeroed.
     Catches thin objects between finger samples that the hand -> object query misses."""
     b, i = wp.tid()
-    o = object_points[i]
-    for link in range(link_bound_radius.shape[0]):
-        if near_link(o, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link], 0.0):
-            depth = link_penetration(o, link_rot[b, link], link_pos[b, link], link_shape_start[link],
-                                     link_shape_start[link + 1], shape_type, shape_rot, shape_pos, shape_size,
-                                     shape_mesh, shape_bound_radius)
-            if depth > 0.0:
-                wp.atomic_max(depth_out, b, depth)
+    accumulate_hand_shapes(object_points[i], b, link_rot, link_pos, shapes, -1, SHAPES_DEPTH, 0.0, 1.0, depth_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -82,35 +49,15 @@ def self_penetration_depth_kernel(
     point_link: wp.array(dtype=int),
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
-    pair_mask: wp.array2d(dtype=int),
-    # Model:
-    shape_link: wp.array(dtype=int),
-    shape_type: wp.array(dtype=int),
-    shape_rot: wp.array(dtype=wp.mat33),
-    shape_pos: wp.array(dtype=wp.vec3),
-    shape_size: wp.array(dtype=wp.vec3),
-    shape_mesh: wp.array(dtype=wp.uint64),
-    shape_bound_radius: wp.array(dtype=float),
-    link_shape_start: wp.array(dtype=int),
-    link_bound_centre: wp.array(dtype=wp.vec3),
-    link_bound_radius: wp.array(dtype=float),
+    shapes: HandShapes,
     # outputs
     depth_out: wp.array(dtype=float),
 ):
-    """Deepest hand collision sample inside a shape of another link that may not touch it (pair_mask [L, L]
-    == 1). points [B, Q], point_link [Q]; depth_out [B], zeroed."""
+    """Deepest hand collision sample inside a shape of another link that may not touch it
+    (shapes.link_pair_mask [L, L] == 1). points [B, Q], point_link [Q]; depth_out [B], zeroed."""
     b, i = wp.tid()
-    x = points[b, i]
-    a = point_link[i]
-    for link in range(link_bound_radius.shape[0]):
-        if pair_mask[a, link] != 0:
-            if near_link(x, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link],
-                         0.0):
-                depth = link_penetration(x, link_rot[b, link], link_pos[b, link], link_shape_start[link],
-                                         link_shape_start[link + 1], shape_type, shape_rot, shape_pos, shape_size,
-                                         shape_mesh, shape_bound_radius)
-                if depth > 0.0:
-                    wp.atomic_max(depth_out, b, depth)
+    accumulate_hand_shapes(points[b, i], b, link_rot, link_pos, shapes, point_link[i], SHAPES_DEPTH, 0.0, 1.0,
+                           depth_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -133,3 +80,27 @@ def links_in_contact_kernel(
         link = point_link[i]
         contact_out[b, link] = 1
         wp.atomic_add(normal_sum_out, b, link, hit.normal)
+
+
+# ------------------------------------------------------------------------------------------------- launchers
+def penetration_depths(hand, obj, link_rot, link_pos, check_points, object_points, max_dist, hand_depth_out,
+                       object_depth_out, self_depth_out=None):
+    """Deepest hand check sample inside obj, deepest object point [N] inside the hand's shapes and (when
+    self_depth_out is given) deepest self-penetration, each [B] in m; the outputs must be zeroed."""
+    B = link_rot.shape[0]
+    lo = wp.vec3(*obj.bbox_min.astype("float32"))
+    hi = wp.vec3(*obj.bbox_max.astype("float32"))
+    wp.launch(hand_into_object_depth_kernel, dim=(B, check_points.shape[1]), device=hand.device,
+              inputs=[obj.mesh.id, obj.sign_method, max_dist, lo, hi, check_points], outputs=[hand_depth_out])
+    wp.launch(object_into_hand_depth_kernel, dim=(B, object_points.shape[0]), device=hand.device,
+              inputs=[object_points, link_rot, link_pos, hand.shapes], outputs=[object_depth_out])
+    if self_depth_out is not None:
+        wp.launch(self_penetration_depth_kernel, dim=(B, check_points.shape[1]), device=hand.device,
+                  inputs=[check_points, hand.check_link, link_rot, link_pos, hand.shapes], outputs=[self_depth_out])
+
+
+def links_in_contact(hand, obj, contact_distance, surface_points, contact_out, normal_sum_out):
+    """Per grasp and link [B, L]: whether a surface sample touches obj, and the sum of the object normals there."""
+    wp.launch(links_in_contact_kernel, dim=surface_points.shape, device=hand.device,
+              inputs=[obj.mesh.id, obj.sign_method, contact_distance, surface_points, hand.surface_link],
+              outputs=[contact_out, normal_sum_out])

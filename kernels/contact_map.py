@@ -20,7 +20,7 @@ finite when a hand point sits exactly on o (d = 0); C(d = 0) = 0.999 instead of 
 
 import warp as wp
 
-from .energies import hand_shape_distance
+from .hand_shapes import SHAPES_LINEAR, HandShapes, accumulate_hand_shapes
 
 CONTACT_DIST_EPS = wp.constant(1.0e-16)  # m^2, inside |h - o|: d >= 1e-8 m
 CONTACT_SQRT_EPS = wp.constant(1.0e-12)  # m, inside sqrt(D)
@@ -149,33 +149,18 @@ def object_hand_penetration_kernel(
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
     object_points: wp.array(dtype=wp.vec3),
-    # Model:
-    shape_link: wp.array(dtype=int),
-    shape_type: wp.array(dtype=int),
-    shape_rot: wp.array(dtype=wp.mat33),
-    shape_pos: wp.array(dtype=wp.vec3),
-    shape_size: wp.array(dtype=wp.vec3),
-    shape_mesh: wp.array(dtype=wp.uint64),
-    shape_bound_radius: wp.array(dtype=float),
+    shapes: HandShapes,
     margin: float,
     weight: float,
     # outputs
     energy_out: wp.array(dtype=float),
 ):
-    """Object in hand: weight * sum_{o, s} relu(margin - sdf_s(o)) over object points [N] and hand shapes [S].
-    Launch dim (B, N); link_rot, link_pos [B, L] on the tape. Catches edges and corners between hand samples."""
+    """Object in hand: weight * sum_{o, s} relu(margin - sdf_s(o)) over object points [N] and hand shapes
+    (HandModel.shapes, link-culled). Launch dim (B, N); link_rot, link_pos [B, L] on the tape. Catches edges and
+    corners between hand samples."""
     b, i = wp.tid()
-    x = object_points[i]
-    for s in range(shape_link.shape[0]):
-        link = shape_link[s]
-        R = link_rot[b, link]
-        t = link_pos[b, link]
-        bound = shape_bound_radius[s]
-        if wp.length(x - (t + R * shape_pos[s])) <= bound + margin:
-            p = wp.transpose(shape_rot[s]) * (wp.transpose(R) * (x - t) - shape_pos[s])
-            d = hand_shape_distance(shape_type[s], shape_size[s], shape_mesh[s], p, 2.0 * bound + margin)
-            if d < margin:
-                wp.atomic_add(energy_out, b, weight * (margin - d))
+    accumulate_hand_shapes(object_points[i], b, link_rot, link_pos, shapes, -1, SHAPES_LINEAR, margin, weight,
+                           energy_out)
 
 
 @wp.kernel
@@ -194,3 +179,16 @@ def select_best_kernel(
         if e < energy[best] or not wp.isfinite(energy[best]):
             best = s0 + s
     best_out[k] = best
+
+
+# ------------------------------------------------------------------------------------------------- launchers
+def contact_argmin(hand_points, points, normals, gamma, index_out):
+    """Arg-min hand point [B, N] of every object point (off the tape): the constant of the map's gradient."""
+    wp.launch(contact_argmin_kernel, dim=index_out.shape, device=hand_points.device,
+              inputs=[hand_points, points, normals, gamma], outputs=[index_out], record_tape=False)
+
+
+def contact_values(hand_points, points, normals, index, gamma, sharpness, map_out):
+    """Contact maps [B, N] at the given arg-mins (recorded on an active tape)."""
+    wp.launch(contact_map_kernel, dim=map_out.shape, device=hand_points.device,
+              inputs=[hand_points, points, normals, index, gamma, sharpness], outputs=[map_out])

@@ -13,7 +13,7 @@ unmatched point, which is skipped.
 import warp as wp
 
 from .barriers import barrier
-from .geometry import SHAPE_MESH, shape_sdf
+from .hand_shapes import SHAPES_BARRIER, HandShapes, accumulate_hand_shapes
 from .kinematics import POSE_JOINT_START
 
 # Inside the force-closure sqrt so its gradient stays finite when the residual wrench is 0.
@@ -93,65 +93,6 @@ def force_closure_energy_kernel(
 # ------------------------------------------------------------------------------------------- collision terms
 
 
-@wp.func
-def mesh_closest_point(mesh: wp.uint64, p: wp.vec3, max_dist: float) -> wp.vec4:
-    """Closest point on a shape mesh to p (xyz, shape frame) and the side of p (w: +1 outside, -1 inside,
-    0 when nothing lies within max_dist). Its custom adjoint is zero: the closest point is a constant."""
-    q = wp.mesh_query_point_sign_winding_number(mesh, p, max_dist)
-    if q.result:
-        c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
-        return wp.vec4(c[0], c[1], c[2], q.sign)
-    return wp.vec4(0.0)
-
-
-@wp.func_grad(mesh_closest_point)
-def adj_mesh_closest_point(mesh: wp.uint64, p: wp.vec3, max_dist: float, adj_ret: wp.vec4):
-    # Stop the gradient: d = sign |p - c| with c fixed has the exact SDF gradient sign (p - c) / |p - c|.
-    pass
-
-
-@wp.func
-def hand_shape_distance(kind: int, size: wp.vec3, mesh: wp.uint64, p: wp.vec3, max_dist: float) -> float:
-    """Signed distance (m) of p (shape frame) to one hand shape; meshes use a constant closest point and give
-    max_dist when nothing lies within it."""
-    if kind == SHAPE_MESH:
-        c = mesh_closest_point(mesh, p, max_dist)
-        if c[3] == 0.0:
-            return max_dist
-        return c[3] * wp.length(p - wp.vec3(c[0], c[1], c[2]))
-    return shape_sdf(kind, size, mesh, p, max_dist)
-
-
-@wp.func
-def near_link(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, centre: wp.vec3, radius: float, margin: float) -> bool:
-    """Whether x lies within margin of a link's bounding sphere (radius < 0: the link has no shapes)."""
-    if radius < 0.0:
-        return False
-    return wp.length(x - (link_t + link_R * centre)) <= radius + margin
-
-
-@wp.func
-def posed_shape_barrier(
-    x: wp.vec3,
-    link_R: wp.mat33,
-    link_t: wp.vec3,
-    shape_R: wp.mat33,
-    shape_t: wp.vec3,
-    kind: int,
-    size: wp.vec3,
-    mesh: wp.uint64,
-    bound: float,
-    d_hat: float,
-) -> float:
-    """barrier(sdf) of a world point x against one shape of a posed link; 0 without an SDF query when the
-    shape's bound sphere is farther than d_hat."""
-    if wp.length(x - (link_t + link_R * shape_t)) > bound + d_hat:
-        return 0.0
-    p = wp.transpose(shape_R) * (wp.transpose(link_R) * (x - link_t) - shape_t)
-    # 2 * bound + d_hat reaches the surface from any point of the bound sphere, inside or out.
-    return barrier(hand_shape_distance(kind, size, mesh, p, 2.0 * bound + d_hat), d_hat)
-
-
 @wp.kernel
 def hand_object_barrier_kernel(
     points: wp.array2d(dtype=wp.vec3),
@@ -180,17 +121,7 @@ def object_hand_barrier_kernel(
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
     object_points: wp.array(dtype=wp.vec3),
-    # Model:
-    shape_link: wp.array(dtype=int),
-    shape_type: wp.array(dtype=int),
-    shape_rot: wp.array(dtype=wp.mat33),
-    shape_pos: wp.array(dtype=wp.vec3),
-    shape_size: wp.array(dtype=wp.vec3),
-    shape_mesh: wp.array(dtype=wp.uint64),
-    shape_bound_radius: wp.array(dtype=float),
-    link_shape_start: wp.array(dtype=int),
-    link_bound_centre: wp.array(dtype=wp.vec3),
-    link_bound_radius: wp.array(dtype=float),
+    shapes: HandShapes,
     d_hat: float,
     weight: float,
     # outputs
@@ -199,18 +130,12 @@ def object_hand_barrier_kernel(
     """Object -> hand penetration: weight * sum_{o, s} b(sdf_s(o); d_hat) over object samples and hand shapes.
 
     Launch dim (B, N); link_rot, link_pos [B, L] (from forward_kinematics, on the tape); object_points [N];
-    shape_* [S] and link_* [L] (HandModel.shape_inputs; whole links are culled by their bounding spheres
-    first). Catches object features (edges, corners) poking between hand samples.
+    shapes: HandModel.shapes (whole links are culled by their bounding spheres first). Catches object features
+    (edges, corners) poking between hand samples.
     """
     b, i = wp.tid()
-    o = object_points[i]
-    for link in range(link_bound_radius.shape[0]):
-        if near_link(o, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link], d_hat):
-            for s in range(link_shape_start[link], link_shape_start[link + 1]):
-                e = posed_shape_barrier(o, link_rot[b, link], link_pos[b, link], shape_rot[s], shape_pos[s],
-                                        shape_type[s], shape_size[s], shape_mesh[s], shape_bound_radius[s], d_hat)
-                if e > 0.0:
-                    wp.atomic_add(energy_out, b, weight * e)
+    accumulate_hand_shapes(object_points[i], b, link_rot, link_pos, shapes, -1, SHAPES_BARRIER, d_hat, weight,
+                           energy_out)
 
 
 @wp.kernel
@@ -219,42 +144,21 @@ def self_collision_barrier_kernel(
     point_link: wp.array(dtype=int),
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
-    pair_mask: wp.array2d(dtype=int),
-    # Model:
-    shape_link: wp.array(dtype=int),
-    shape_type: wp.array(dtype=int),
-    shape_rot: wp.array(dtype=wp.mat33),
-    shape_pos: wp.array(dtype=wp.vec3),
-    shape_size: wp.array(dtype=wp.vec3),
-    shape_mesh: wp.array(dtype=wp.uint64),
-    shape_bound_radius: wp.array(dtype=float),
-    link_shape_start: wp.array(dtype=int),
-    link_bound_centre: wp.array(dtype=wp.vec3),
-    link_bound_radius: wp.array(dtype=float),
+    shapes: HandShapes,
     d_hat: float,
     weight: float,
     # outputs
     energy_out: wp.array(dtype=float),
 ):
-    """Finger self-collision: weight * sum_{q, s} b(sdf_s(z_q); d_hat) for pair_mask[link(q), link(s)] != 0.
+    """Finger self-collision: weight * sum_{q, s} b(sdf_s(z_q); d_hat) for shapes.link_pair_mask[link(q), link(s)]
+    != 0 (HandModel's self-collision mask: welded, adjacent and sibling links exempt).
 
     Launch dim (B, Q); points z [B, Q] (world hand collision samples) with point_link [Q] (collision_link);
-    link_rot, link_pos [B, L]; pair_mask int [L, L] built by the caller (1 = check; leave the diagonal and
-    touching neighbours 0); shape_* [S]. d_hat is the hand's self_threshold.
+    link_rot, link_pos [B, L]. d_hat is the hand's self_threshold.
     """
     b, i = wp.tid()
-    x = points[b, i]
-    la = point_link[i]
-    for link in range(link_bound_radius.shape[0]):
-        if pair_mask[la, link] != 0:
-            if near_link(x, link_rot[b, link], link_pos[b, link], link_bound_centre[link], link_bound_radius[link],
-                         d_hat):
-                for s in range(link_shape_start[link], link_shape_start[link + 1]):
-                    e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shape_rot[s], shape_pos[s],
-                                            shape_type[s], shape_size[s], shape_mesh[s], shape_bound_radius[s],
-                                            d_hat)
-                    if e > 0.0:
-                        wp.atomic_add(energy_out, b, weight * e)
+    accumulate_hand_shapes(points[b, i], b, link_rot, link_pos, shapes, point_link[i], SHAPES_BARRIER, d_hat, weight,
+                           energy_out)
 
 
 # ------------------------------------------------------------------------------------------------ joint limits

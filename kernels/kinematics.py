@@ -107,3 +107,34 @@ def transform_points_kernel(
     R = link_rot[b, link]
     point_out[b, i] = link_pos[b, link] + R * point_local[i]
     normal_out[b, i] = R * normal_local[i]
+
+
+# ------------------------------------------------------------------------------------------------- launchers
+SAMPLE_SETS = {  # HandModel fields of each sample set: (link [P], local points [P], local normals [P])
+    "surface": ("surface_link", "surface_local", "surface_normal_local"),
+    "collision": ("collision_link", "collision_local", "collision_normal_local"),
+    "check": ("check_link", "check_local", "check_normal_local"),
+}
+
+
+def launch_forward_kinematics(hand, pose, link_rot_out, link_pos_out):
+    """Link frames of B grasps: pose float [B, D] -> link_rot_out mat33 [B, L], link_pos_out vec3 [B, L]."""
+    wp.launch(forward_kinematics_kernel, dim=pose.shape[0], device=hand.device,
+              inputs=[pose, hand.joint_parent, hand.joint_type, hand.joint_dof, hand.joint_scale, hand.joint_offset,
+                      hand.joint_axis, hand.joint_origin_rot, hand.joint_origin_pos, hand.joint_post_rot,
+                      hand.joint_post_pos],
+              outputs=[link_rot_out, link_pos_out])
+
+
+def launch_transform_samples(hand, which, link_rot, link_pos, points_out, normals_out):
+    """One sample set ("surface", "collision", "check") of B posed hands into points_out / normals_out [B, P]."""
+    link, local, nlocal = (getattr(hand, name) for name in SAMPLE_SETS[which])
+    wp.launch(transform_points_kernel, dim=(link_rot.shape[0], link.shape[0]), device=hand.device,
+              inputs=[link_rot, link_pos, link, local, nlocal], outputs=[points_out, normals_out])
+
+
+def kinematics(hand, pose, link_rot_out, link_pos_out, samples: dict):
+    """FK and then every sample set in `samples` ({which: (points_out, normals_out)}), in that order."""
+    launch_forward_kinematics(hand, pose, link_rot_out, link_pos_out)
+    for which, (points_out, normals_out) in samples.items():
+        launch_transform_samples(hand, which, link_rot_out, link_pos_out, points_out, normals_out)

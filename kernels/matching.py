@@ -6,6 +6,7 @@ hand -> object barrier), so these kernels are launched with record_tape=False an
 
 import warp as wp
 
+from .field import ObjectField, field_closest
 from .geometry import object_closest
 
 
@@ -149,3 +150,101 @@ def match_near_points_kernel(
             closest_out[b, i] = hit.point
             normal_out[b, i] = hit.normal
             dist_out[b, i] = hit.distance
+
+
+@wp.kernel(enable_backward=False)
+def match_points_field_kernel(
+    field: ObjectField,
+    max_dist: float,
+    points: wp.array2d(dtype=wp.vec3),
+    # outputs
+    closest_out: wp.array2d(dtype=wp.vec3),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    dist_out: wp.array2d(dtype=float),
+):
+    """match_points_kernel read from an object field (kernels.field) instead of the BVH; same outputs and the
+    same convention for unmatched points. Launch dim (B, P)."""
+    b, i = wp.tid()
+    x = points[b, i]
+    hit = field_closest(field, x, max_dist)
+    if hit.found != 0:
+        closest_out[b, i] = hit.point
+        normal_out[b, i] = hit.normal
+        dist_out[b, i] = hit.distance
+    else:
+        closest_out[b, i] = x
+        normal_out[b, i] = wp.vec3(0.0)
+        dist_out[b, i] = max_dist
+
+
+@wp.kernel(enable_backward=False)
+def match_near_points_field_kernel(
+    field: ObjectField,
+    max_dist: float,
+    box_lo: wp.vec3,
+    box_hi: wp.vec3,
+    margin: float,
+    points: wp.array2d(dtype=wp.vec3),
+    # outputs
+    closest_out: wp.array2d(dtype=wp.vec3),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    dist_out: wp.array2d(dtype=float),
+):
+    """match_near_points_kernel read from an object field. Launch dim (B, Q)."""
+    b, i = wp.tid()
+    x = points[b, i]
+    closest_out[b, i] = x
+    normal_out[b, i] = wp.vec3(0.0)
+    dist_out[b, i] = max_dist
+    if not outside_box(x, box_lo, box_hi, margin):
+        hit = field_closest(field, x, max_dist)
+        if hit.found != 0:
+            closest_out[b, i] = hit.point
+            normal_out[b, i] = hit.normal
+            dist_out[b, i] = hit.distance
+
+
+# ------------------------------------------------------------------------------------------------- launchers
+def _box(obj):
+    return wp.vec3(*obj.bbox_min.astype("float32")), wp.vec3(*obj.bbox_max.astype("float32"))
+
+
+def _match_points(obj, field, max_dist, points, closest_out, normal_out, dist_out):
+    if field is not None:
+        kernel, head = match_points_field_kernel, [field, max_dist]
+    else:
+        kernel, head = match_points_kernel, [obj.mesh.id, obj.sign_method, max_dist]
+    wp.launch(kernel, dim=points.shape, device=points.device, inputs=[*head, points],
+              outputs=[closest_out, normal_out, dist_out], record_tape=False)
+
+
+def match_surface(obj, max_dist, nearest_fraction, point_weight, points, closest_out, normal_out, dist_out,
+                  contact_idx_out, field=None):
+    """Surface correspondences of the contact energies (off the tape): nearest object points of hand surface
+    points [B, P] (match_points_kernel), the backs of the fingers unmatched (point_weight [P] == 0), and the
+    force-closure contacts [B, K] (select_contacts_kernel). field: an ObjectField of obj to read instead of
+    its BVH (None: the BVH)."""
+    B, P = points.shape
+    _match_points(obj, field, max_dist, points, closest_out, normal_out, dist_out)
+    wp.launch(weight_matches_kernel, dim=(B, P), device=points.device, inputs=[point_weight],
+              outputs=[normal_out, dist_out], record_tape=False)
+    wp.launch(select_contacts_kernel, dim=B, device=points.device, inputs=[points, dist_out, nearest_fraction],
+              outputs=[contact_idx_out], record_tape=False)
+
+
+def match_near(obj, max_dist, margin, points, closest_out, normal_out, dist_out, field=None):
+    """match_near_points_kernel of points [B, Q] against obj, skipping points `margin` outside its box
+    (field: read an ObjectField of obj instead of its BVH)."""
+    lo, hi = _box(obj)
+    if field is not None:
+        kernel, head = match_near_points_field_kernel, [field, max_dist]
+    else:
+        kernel, head = match_near_points_kernel, [obj.mesh.id, obj.sign_method, max_dist]
+    wp.launch(kernel, dim=points.shape, device=points.device, inputs=[*head, lo, hi, margin, points],
+              outputs=[closest_out, normal_out, dist_out], record_tape=False)
+
+
+def match_all(obj, max_dist, points, closest_out, normal_out, dist_out, field=None):
+    """match_points_kernel of points [B, Q] against obj (every point queried; field: an ObjectField instead of
+    the BVH)."""
+    _match_points(obj, field, max_dist, points, closest_out, normal_out, dist_out)

@@ -115,8 +115,16 @@ def match(obj, points, max_dist=1.0):
     return closest, normal, dist
 
 
-def shape_inputs(hand):
-    return list(hand.shape_inputs)
+SHAPE_FIELDS = ("shape_link", "shape_type", "shape_rot", "shape_pos", "shape_size", "shape_mesh", "shape_bound_radius",
+                "link_shape_start", "link_bound_centre", "link_bound_radius")
+
+
+def shapes_with(hand, mask=None, **arrays):
+    """hand.shapes with some arrays (and the self-collision pair mask) replaced."""
+    from warpgrasp.hand_model import hand_shapes
+
+    fields = {name: arrays.get(name, getattr(hand, name)) for name in SHAPE_FIELDS}
+    return hand_shapes(fields, hand.shapes.link_pair_mask if mask is None else mask)
 
 
 # ------------------------------------------------------------------------------------------------ barrier
@@ -374,7 +382,7 @@ def test_object_hand_barrier(hand, obj):
     def energy_fn(p, lr, lp):
         e = zeros(B)
         wp.launch(ke.object_hand_barrier_kernel, dim=(B, len(op)), device=DEV,
-                  inputs=[lr, lp, op_w, *shape_inputs(hand), d_hat, w], outputs=[e])
+                  inputs=[lr, lp, op_w, hand.shapes, d_hat, w], outputs=[e])
         energy_fn.frames = (lr.numpy(), lp.numpy())
         return e
 
@@ -411,24 +419,23 @@ def test_object_hand_barrier_every_shape_kind(hand):
             lr = wp.array(R.astype(np.float32), dtype=wp.mat33, device=DEV, requires_grad=True)
             lp = wp.array(t.astype(np.float32), dtype=wp.vec3, device=DEV, requires_grad=True)
             one = {k: v[s:s + 1] for k, v in shapes.items()}  # this shape alone
-            sub = [wp.array(np.asarray(x[s:s + 1]), dtype=a.dtype, device=DEV) for x, a in
-                   zip([hand.shape_link.numpy(), hand.shape_type.numpy(), hand.shape_rot.numpy(),
-                        hand.shape_pos.numpy(), hand.shape_size.numpy(), hand.shape_mesh.numpy(),
-                        hand.shape_bound_radius.numpy()], shape_inputs(hand))]
+            sub = {name: wp.array(getattr(hand, name).numpy()[s:s + 1], dtype=getattr(hand, name).dtype, device=DEV)
+                   for name in SHAPE_FIELDS[:7]}
             L = hand.link_count  # link ranges and bounding spheres that hold this one shape only
             start = np.where(np.arange(L + 1) > link, 1, 0)
             centre_l = np.zeros((L, 3))
             centre_l[link] = shapes["pos"][s]
             radius_l = np.full(L, -1.0)
             radius_l[link] = shapes["bound"][s]
-            sub += [wp.array(start.astype(np.int32), dtype=int, device=DEV),
-                    wp.array(centre_l.astype(np.float32), dtype=wp.vec3, device=DEV),
-                    wp.array(radius_l.astype(np.float32), dtype=float, device=DEV)]
+            sub.update(link_shape_start=wp.array(start.astype(np.int32), dtype=int, device=DEV),
+                       link_bound_centre=wp.array(centre_l.astype(np.float32), dtype=wp.vec3, device=DEV),
+                       link_bound_radius=wp.array(radius_l.astype(np.float32), dtype=float, device=DEV))
             e = zeros(1)
             tape = wp.Tape()
             with tape:
                 wp.launch(ke.object_hand_barrier_kernel, dim=(1, 1), device=DEV,
-                          inputs=[lr, lp, wp.array(o, dtype=wp.vec3, device=DEV), *sub, d_hat, 1.0], outputs=[e])
+                          inputs=[lr, lp, wp.array(o, dtype=wp.vec3, device=DEV), shapes_with(hand, **sub), d_hat,
+                                  1.0], outputs=[e])
             tape.backward(grads={e: wp.ones(1, dtype=float, device=DEV)})
             val = e.numpy()[0]
             want = ref.object_hand_barrier(R, t, o.astype(np.float64), one, d_hat)[0]
@@ -466,7 +473,7 @@ def test_self_collision_barrier(hand):
         z, _ = transform_samples(hand, lr, lp, "collision")
         e = zeros(B)
         wp.launch(ke.self_collision_barrier_kernel, dim=z.shape, device=DEV,
-                  inputs=[z, hand.collision_link, lr, lp, mask_w, *shape_inputs(hand), d_hat, w], outputs=[e])
+                  inputs=[z, hand.collision_link, lr, lp, shapes_with(hand, mask_w), d_hat, w], outputs=[e])
         energy_fn.saved = (z.numpy(), lr.numpy(), lp.numpy())
         return e
 
@@ -488,7 +495,7 @@ def test_self_collision_barrier(hand):
     lr, lp = forward_kinematics(hand, warp_pose(pose, False))
     z, _ = transform_samples(hand, lr, lp, "collision")
     wp.launch(ke.self_collision_barrier_kernel, dim=z.shape, device=DEV,
-              inputs=[z, hand.collision_link, lr, lp, wp.zeros_like(mask_w), *shape_inputs(hand), d_hat, w],
+              inputs=[z, hand.collision_link, lr, lp, shapes_with(hand, wp.zeros_like(mask_w)), d_hat, w],
               outputs=[e0])
     assert np.all(e0.numpy() == 0.0)
 
@@ -595,7 +602,7 @@ def test_panda_mesh_hand():
     def energy_fn(p, lr, lp):
         e = zeros(B)
         wp.launch(ke.object_hand_barrier_kernel, dim=(B, len(op)), device=DEV,
-                  inputs=[lr, lp, op_w, *shape_inputs(panda), d_hat, 1.0], outputs=[e])
+                  inputs=[lr, lp, op_w, panda.shapes, d_hat, 1.0], outputs=[e])
         energy_fn.frames = (lr.numpy(), lp.numpy())
         return e
 

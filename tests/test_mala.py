@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import warpgrasp as wg
-from warpgrasp.datasets.mala import MalaOptions, _Energy, mala_sample
+from warpgrasp.datasets.mala import MalaOptions, mala_sample
 from warpgrasp.errors import OptionsError
 from warpgrasp.rotations import r6_to_matrix
 
@@ -51,14 +51,16 @@ def test_samples_are_grasps_within_limits_and_reproducible(models):
 
 
 def test_energy_gradient_matches_finite_differences(models):
-    """The sampler's E / grad E (the planner's kernels through _Energy) agree along a wrist translation, up to the
+    """The sampler's E / grad E (the search engine's Search.energy_and_gradient) agree along a wrist translation, up to the
     re-matching (the gradient holds the nearest points fixed; E re-matches them) and float32 noise."""
-    from warpgrasp import planner
+    from warpgrasp.object_model import search_object
+    from warpgrasp.planner import collision_free_seeds
+    from warpgrasp.search import Search
 
     hand, obj = models
     rng = np.random.default_rng(0)
-    x = planner._collision_free_seeds(hand, obj, 2, rng, wg.PlanOptions())
-    f = _Energy(hand, planner.search_object(obj), x, wg.PlanOptions())
+    x = collision_free_seeds(hand, obj, 2, rng, wg.PlanOptions())
+    f = Search(hand, search_object(obj), x, wg.PlanOptions()).energy_and_gradient
     e, g = f(x)
     assert e.shape == (len(x),) and g.shape == x.shape and np.all(np.isfinite(e))
     h = 1e-4

@@ -7,7 +7,6 @@ import pytest
 
 import warpgrasp as wg
 from warpgrasp.errors import OptionsError
-from warpgrasp.planner import self_collision_mask
 
 from conftest import ycb_mesh
 
@@ -18,6 +17,38 @@ def _load(hand, obj):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return wg.load_hand(hand, device="cpu"), wg.load_object(obj, device="cpu")
+
+
+def _reference_check(hand, obj, pose, contact_distance=0.005):
+    """The final check's two numbers from trimesh in float64, independent of the planner's Warp kernels, per grasp:
+    (deepest hand check sample inside the object mesh in mm, number of links with a surface sample within
+    contact_distance of the mesh)."""
+    import trimesh
+
+    tm = trimesh.Trimesh(obj.vertices, obj.faces, process=False)
+    check, _ = wg.hand_samples(hand, pose, "check")
+    surface, _ = wg.hand_samples(hand, pose, "surface")
+    link, _, _ = hand.numpy_samples("surface")
+    lo, hi = tm.bounds[0] - contact_distance, tm.bounds[1] + contact_distance  # farther samples cannot count
+    depth_mm, links = np.zeros(len(pose)), np.zeros(len(pose), dtype=int)
+    for b in range(len(pose)):
+        near = np.all((check[b] > lo) & (check[b] < hi), axis=1)
+        if near.any():
+            depth_mm[b] = max(0.0, trimesh.proximity.signed_distance(tm, check[b][near]).max()) * 1e3
+        near = np.all((surface[b] > lo) & (surface[b] < hi), axis=1)
+        if near.any():
+            _, dist, _ = trimesh.proximity.closest_point(tm, surface[b][near])
+            links[b] = len(np.unique(link[near][dist < contact_distance]))
+    return depth_mm, links
+
+
+def _assert_check_matches_reference(hand, obj, grasps):
+    """The numbers `valid` is decided on agree with the trimesh reference for every grasp, valid or not, so valid
+    grasps really are <= 1 mm inside the object and touch it with >= 2 links."""
+    depth_mm, links = _reference_check(hand, obj, grasps.pose)
+    np.testing.assert_array_equal(grasps.contact_count, links)
+    # penetration_mm is the deeper of hand-in-object (this reference) and object-in-hand: never below the reference
+    assert np.all(depth_mm <= grasps.penetration_mm + 1e-2), (depth_mm, grasps.penetration_mm)
 
 
 def test_parallel_jaw_grasps_a_box_across_opposite_faces():
@@ -39,7 +70,7 @@ def test_parallel_jaw_grasps_a_box_across_opposite_faces():
             normals.append(tm.face_normals[face[np.argmin(dist)]])
             assert dist.min() < 0.012  # the pads are at the faces (the squeeze closes the last millimetres)
         assert normals[0] @ normals[1] == pytest.approx(-1.0, abs=1e-6)  # antipodal: opposite faces
-        assert valid.penetration_mm[b] <= 1.0 and valid.contact_count[b] >= 2
+    _assert_check_matches_reference(hand, obj, grasps)
 
 
 @pytest.mark.parametrize("hand_name", ["barrett", "shadow"])
@@ -51,8 +82,7 @@ def test_dexterous_hands_give_valid_grasps_on_a_ycb_object(hand_name):
     grasps = wg.plan(hand, obj, 24, seed=1, options=FAST)
     valid = grasps.valid_only()
     assert len(valid) >= 2
-    assert valid.penetration_mm.max() < 2.0
-    assert (valid.contact_count > 0).all()
+    _assert_check_matches_reference(hand, obj, grasps)
     lo, hi = hand.dof_lower, hand.dof_upper
     assert np.all(grasps.joints >= lo - 1e-6) and np.all(grasps.joints <= hi + 1e-6)
 
@@ -103,7 +133,7 @@ def test_zero_grasps_and_bad_options():
 
 def test_self_collision_mask_exempts_neighbours():
     hand, _ = _load("shadow", "cube")
-    mask = self_collision_mask(hand)
+    mask = hand.self_collision_mask
     idx = {n: i for i, n in enumerate(hand.link_names)}
     for j in hand.description.joints:
         assert mask[j.parent, j.child] == 0 and mask[j.child, j.parent] == 0
@@ -150,10 +180,10 @@ def test_more_than_max_grasps_is_refused_up_front_with_its_cost():
 
 
 def _interrupt_second_chunk(monkeypatch):
-    from warpgrasp import planner
+    from warpgrasp import planner, search
 
     calls = []
-    run = planner._Batch.run
+    run = search.Search.run
 
     def run_then_interrupt(self, *a, **k):
         calls.append(1)
@@ -161,8 +191,8 @@ def _interrupt_second_chunk(monkeypatch):
             raise KeyboardInterrupt
         return run(self, *a, **k)
 
-    monkeypatch.setattr(planner._Batch, "run", run_then_interrupt)
-    monkeypatch.setattr(planner, "_chunk_size", lambda *a: 2)
+    monkeypatch.setattr(search.Search, "run", run_then_interrupt)
+    monkeypatch.setattr(planner, "chunk_size", lambda *a: 2)
 
 
 def test_ctrl_c_returns_the_finished_chunks(monkeypatch):

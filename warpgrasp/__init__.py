@@ -22,8 +22,7 @@ from .object_model import list_objects, load_object  # noqa: E402
 from .types import HandModel, ObjectModel  # noqa: E402
 from .options import PlanOptions  # noqa: E402
 from .planner import plan, optimize, final_check, evaluate_energy  # noqa: E402
-
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402
 
 # Heavier parts load on first use, so `import warpgrasp` stays quick and needs neither Newton nor torch.
 _LAZY = {"validate": "warpgrasp.sim", "relax": "warpgrasp.sim", "SimOptions": "warpgrasp.sim",

@@ -150,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     raw = argparse.RawDescriptionHelpFormatter
     p = _Parser(prog="warpgrasp", description="Grasp synthesis for any robot hand (NVIDIA Warp).",
                 epilog=EXAMPLES, formatter_class=raw)
-    from warpgrasp import __version__
+    from ._version import __version__
 
     p.add_argument("--version", action="version", version=f"warpgrasp {__version__}")
     p.add_argument("--debug", action="store_true", help="print tracebacks of errors (also WARPGRASP_DEBUG=1)")
@@ -280,8 +280,8 @@ def _check_device(args) -> None:
     device = getattr(args, "device", None)
     if device is None:
         return
-    from warpgrasp.errors import OptionsError
-    from warpgrasp.hand_model import resolve_device
+    from .devices import resolve_device
+    from .errors import OptionsError
 
     try:
         with _NativeStderr():

@@ -62,10 +62,8 @@ def contact_map_from_points(hand_points: wp.array, points: wp.array, normals: wp
         out = wp.zeros((B, N), dtype=float, device=d, requires_grad=hand_points.requires_grad)
     if index is None:
         index = wp.zeros((B, N), dtype=int, device=d)
-    wp.launch(ck.contact_argmin_kernel, dim=(B, N), device=d, inputs=[hand_points, points, normals, gamma],
-              outputs=[index], record_tape=False)
-    wp.launch(ck.contact_map_kernel, dim=(B, N), device=d,
-              inputs=[hand_points, points, normals, index, gamma, sharpness], outputs=[out])
+    ck.contact_argmin(hand_points, points, normals, gamma, index)
+    ck.contact_values(hand_points, points, normals, index, gamma, sharpness, out)
     return out
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .grasps import atomic_write
+from .io import atomic_write
 from .hand_geometry import link_fk_numpy, shape_mesh
 from .rotations import r6_to_matrix
 

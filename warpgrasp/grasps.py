@@ -9,25 +9,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import GraspFileError
+from .io import atomic_write, json_default  # atomic_write re-exported: older callers import it from here
 
-__all__ = ["Grasps", "atomic_write"]
+__all__ = ["Grasps"]
 
 FORMAT_VERSION = 1
-
-
-def atomic_write(path: str, write) -> None:
-    """Call write(tmp_path), then rename onto path, so readers never see a half-written file."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    base, ext = os.path.splitext(os.path.basename(path))
-    tmp = os.path.join(folder, f".{base}.{os.getpid()}.tmp{ext}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 @dataclass
@@ -110,7 +96,7 @@ class Grasps:
             arrays[f"term_{k}"] = np.asarray(v)
         meta = {"format_version": FORMAT_VERSION, "hand_name": self.hand_name, "dof_names": list(self.dof_names),
                 **self.metadata}
-        arrays["metadata"] = np.array(json.dumps(meta, default=_json_default))
+        arrays["metadata"] = np.array(json.dumps(meta, default=json_default))
 
         def write(tmp):
             with open(tmp, "wb") as f:
@@ -151,12 +137,3 @@ class Grasps:
         return Grasps(meta.get("hand_name", ""), dof_names, pose, get("energy"), terms, get("penetration_mm"),
                       get("contact_count"), get("valid"), get("pregrasp"), get("squeeze"), rest)
 
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, tuple):
-        return list(o)
-    return str(o)

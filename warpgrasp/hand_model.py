@@ -8,14 +8,17 @@ import warnings
 import numpy as np
 import warp as wp
 
-from .errors import HandDescriptionError, HandSpecError, OptionsError
+from .devices import resolve_device
+from .errors import HandDescriptionError, HandSpecError
 from .hand_description import HandDescription, read_description
 from .hand_geometry import link_fk_numpy, shape_mesh, shape_sdf_numpy
 from .hand_spec import build_spec, find_spec_file, read_spec, warn_inferred
 from .sampling import sample_surface_fps
+from .kernels.hand_shapes import HandShapes
 from .types import HandModel
 
-__all__ = ["load_hand", "list_hands", "hands_dir", "resolve_device"]
+__all__ = ["load_hand", "list_hands", "hands_dir", "resolve_device", "self_collision_mask", "hand_shapes",
+           "finger_membership"]
 
 SHAPE_TYPE = {"box": 0, "sphere": 1, "capsule": 2, "cylinder": 3, "mesh": 4}
 JOINT_TYPE = {"fixed": 0, "revolute": 1, "continuous": 1, "prismatic": 2}
@@ -34,14 +37,6 @@ def list_hands() -> list[str]:
     """Names of the shipped hands, sorted."""
     root = hands_dir()
     return sorted(d for d in os.listdir(root) if os.path.isfile(os.path.join(root, d, "spec.yaml")))
-
-
-def resolve_device(device=None) -> str:
-    """Warp device name; None -> Warp's default (the first CUDA device if there is one, else CPU)."""
-    try:
-        return str(wp.get_device(device))
-    except Exception as e:
-        raise OptionsError(f"unknown or unavailable Warp device {device!r} ({e}); use 'cpu' or 'cuda:N'") from e
 
 
 def _find_description(name_or_path: str):
@@ -159,6 +154,18 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
     check = _sample_links(desc, links_with_shapes, spec.check_samples_per_link, rng)
     open_q = np.array([spec.open_pose[n] for n in dof_names])
     closed_q = np.array([spec.closed_pose[n] for n in dof_names])
+    mask = self_collision_mask(desc, spec.collision_exceptions)
+    link_finger = finger_membership(desc, link_index[spec.palm_link])
+    shape_arrays = dict(
+        shape_link=arr([s.link for s in desc.shapes], int),
+        shape_type=arr([SHAPE_TYPE[s.kind] for s in desc.shapes], int),
+        shape_rot=arr([s.xform[:3, :3] for s in desc.shapes], wp.mat33),
+        shape_pos=arr([s.xform[:3, 3] for s in desc.shapes], wp.vec3),
+        shape_size=arr([s.size for s in desc.shapes], wp.vec3),
+        shape_mesh=arr(shape_mesh_ids, wp.uint64),
+        shape_bound_radius=arr(bound, float),
+        link_shape_start=arr(link_start, int), link_bound_centre=arr(link_centre, wp.vec3),
+        link_bound_radius=arr(link_radius, float))
     return HandModel(
         name=spec.name, description_path=desc.path, spec=spec, device=device, description=desc,
         link_names=tuple(desc.link_names), link_parent=desc.link_parent,
@@ -177,18 +184,99 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
         surface_normal_local=arr(surface[2], wp.vec3), surface_inner=arr(inner, float),
         collision_link=arr(collision[0], int), collision_local=arr(collision[1], wp.vec3),
         collision_normal_local=arr(collision[2], wp.vec3),
-        shape_link=arr([s.link for s in desc.shapes], int),
-        shape_type=arr([SHAPE_TYPE[s.kind] for s in desc.shapes], int),
-        shape_rot=arr([s.xform[:3, :3] for s in desc.shapes], wp.mat33),
-        shape_pos=arr([s.xform[:3, 3] for s in desc.shapes], wp.vec3),
-        shape_size=arr([s.size for s in desc.shapes], wp.vec3),
-        shape_mesh=arr(shape_mesh_ids, wp.uint64),
-        shape_bound_radius=arr(bound, float),
-        link_shape_start=arr(link_start, int), link_bound_centre=arr(link_centre, wp.vec3),
-        link_bound_radius=arr(link_radius, float),
+        **shape_arrays,
         check_link=arr(check[0], int), check_local=arr(check[1], wp.vec3), check_normal_local=arr(check[2], wp.vec3),
+        self_collision_mask=mask, shapes=hand_shapes(shape_arrays, wp.array(mask, dtype=int, device=device)),
+        link_finger=link_finger, finger_count=int(link_finger.max() + 1),
         _keep_alive=tuple(keep),
     )
+
+
+def hand_shapes(shape_arrays: dict, link_pair_mask: wp.array) -> HandShapes:
+    """The HandShapes struct the collision kernels take, from the shape / link arrays and a pair mask [L, L]."""
+    shapes = HandShapes()
+    for name, value in shape_arrays.items():
+        setattr(shapes, name, value)
+    shapes.link_pair_mask = link_pair_mask
+    return shapes
+
+
+def finger_membership(desc: HandDescription, palm: int) -> np.ndarray:
+    """int [L]: the finger of each link, from the kinematic tree alone; -1 for no finger.
+
+    A fingertip is a leaf link below the palm with a moving joint between it and the palm's rigid body (links welded
+    to the palm by fixed joints are the palm). Each fingertip is one finger; a link belongs to it when that tip is
+    the only one below the link. The palm's body, links above the palm and links shared by several tips (a moving
+    palm piece carrying two fingers, as the Schunk SVH's) belong to no finger. A parallel jaw has two fingers.
+    """
+    L = len(desc.link_names)
+    parent = np.asarray(desc.link_parent)
+    moving = np.zeros(L, dtype=bool)  # the joint placing link l moves
+    body = np.arange(L)
+    for j in desc.joints:  # topological: a parent's body is resolved before its children
+        if j.kind == "fixed":
+            body[j.child] = body[j.parent]
+        else:
+            moving[j.child] = True
+    palm_body = body[palm]
+
+    def below_palm(link):  # (link lies below the palm's body, a moving joint lies on the way)
+        moved = False
+        while link >= 0 and body[link] != palm_body:
+            moved |= moving[link]
+            link = parent[link]
+        return link >= 0, moved
+
+    has_child = np.zeros(L, dtype=bool)
+    has_child[parent[parent >= 0]] = True
+    tips = [leaf for leaf in range(L) if not has_child[leaf] and all(below_palm(leaf))]
+    finger = np.full(L, -1, dtype=np.int64)
+    shared = np.zeros(L, dtype=bool)
+    for f, tip in enumerate(tips):
+        link = tip
+        while link >= 0 and body[link] != palm_body:
+            if finger[link] >= 0:
+                shared[link] = True
+            finger[link] = f
+            link = parent[link]
+    finger[shared] = -1
+    return finger
+
+
+def self_collision_mask(desc: HandDescription, exceptions=()) -> np.ndarray:
+    """int [L, L]: 1 where link a's collision samples are checked against link b's shapes.
+
+    Exempt: links welded by fixed joints (one rigid body), bodies joined by a moving joint, their direct
+    siblings at the same parent body (finger bases sharing a palm), and the spec's collision_exceptions.
+    """
+    L = len(desc.link_names)
+    body = np.arange(L)
+    for j in desc.joints:  # joints are topological: parents are resolved first
+        if j.kind == "fixed":
+            body[j.child] = body[j.parent]
+    parent_body = np.full(L, -1)
+    for j in desc.joints:
+        if j.kind != "fixed":
+            parent_body[j.child] = body[j.parent]
+    for li in range(L):
+        if parent_body[li] < 0 and body[li] != li:
+            parent_body[li] = parent_body[body[li]]
+    has_geom = np.zeros(L, dtype=bool)
+    has_geom[[s.link for s in desc.shapes]] = True
+    mask = np.zeros((L, L), dtype=np.int32)
+    for a in range(L):
+        for b in range(L):
+            ba, bb = body[a], body[b]
+            if not (has_geom[a] and has_geom[b]) or ba == bb:
+                continue
+            pa, pb = parent_body[ba], parent_body[bb]
+            if pa == bb or pb == ba or (pa == pb and pa >= 0):
+                continue
+            mask[a, b] = 1
+    index = {n: i for i, n in enumerate(desc.link_names)}
+    for la, lb in exceptions:
+        mask[index[la], index[lb]] = mask[index[lb], index[la]] = 0
+    return mask
 
 
 def _link_bounds(desc: HandDescription):

@@ -9,7 +9,7 @@ import numpy as np
 import warp as wp
 
 from .errors import GraspFileError
-from .kernels.kinematics import forward_kinematics_kernel, transform_points_kernel
+from .kernels.kinematics import SAMPLE_SETS, launch_forward_kinematics, launch_transform_samples
 from .types import HandModel
 
 __all__ = ["check_pose", "to_pose_array", "forward_kinematics", "transform_samples", "hand_samples"]
@@ -56,31 +56,21 @@ def forward_kinematics(hand: HandModel, pose: wp.array, link_rot: wp.array | Non
     if link_rot is None:
         link_rot = wp.zeros((B, hand.link_count), dtype=wp.mat33, device=hand.device, requires_grad=rg)
         link_pos = wp.zeros((B, hand.link_count), dtype=wp.vec3, device=hand.device, requires_grad=rg)
-    wp.launch(forward_kinematics_kernel, dim=B, device=hand.device,
-              inputs=[pose, hand.joint_parent, hand.joint_type, hand.joint_dof, hand.joint_scale, hand.joint_offset,
-                      hand.joint_axis, hand.joint_origin_rot, hand.joint_origin_pos, hand.joint_post_rot,
-                      hand.joint_post_pos],
-              outputs=[link_rot, link_pos])
+    launch_forward_kinematics(hand, pose, link_rot, link_pos)
     return link_rot, link_pos
 
 
 def transform_samples(hand: HandModel, link_rot, link_pos, which: str = "surface", points=None, normals=None):
     """World-space (object-frame) samples of B grasps: (points vec3 [B, P], normals vec3 [B, P])."""
-    if which == "surface":
-        link, local, nlocal = hand.surface_link, hand.surface_local, hand.surface_normal_local
-    elif which == "collision":
-        link, local, nlocal = hand.collision_link, hand.collision_local, hand.collision_normal_local
-    elif which == "check":
-        link, local, nlocal = hand.check_link, hand.check_local, hand.check_normal_local
-    else:
+    if which not in SAMPLE_SETS:
         raise ValueError(f"which must be 'surface', 'collision' or 'check', got {which!r}")
+    link = getattr(hand, SAMPLE_SETS[which][0])
     B, P = link_rot.shape[0], link.shape[0]
     if points is None:
         rg = link_rot.requires_grad
         points = wp.zeros((B, P), dtype=wp.vec3, device=hand.device, requires_grad=rg)
         normals = wp.zeros((B, P), dtype=wp.vec3, device=hand.device, requires_grad=rg)
-    wp.launch(transform_points_kernel, dim=(B, P), device=hand.device,
-              inputs=[link_rot, link_pos, link, local, nlocal], outputs=[points, normals])
+    launch_transform_samples(hand, which, link_rot, link_pos, points, normals)
     return points, normals
 
 

@@ -9,11 +9,11 @@ import numpy as np
 import warp as wp
 
 from .errors import ObjectError
-from .hand_model import resolve_device
+from .devices import resolve_device
 from .sampling import farthest_point_sampling, sample_surface_fps
 from .types import ObjectModel
 
-__all__ = ["load_object", "object_from_points", "list_objects", "shipped_object_mesh"]
+__all__ = ["load_object", "object_from_points", "list_objects", "shipped_object_mesh", "search_object", "SEARCH_MESH_FACES"]
 
 DEFAULT_DENSITY = 500.0  # kg/m^3: a typical household object (YCB items are mostly hollow or light)
 DEFAULT_SAMPLES = 2048
@@ -264,3 +264,36 @@ def object_from_points(points, normals=None, name: str = "points", device=None, 
     obj = _make(name, device, verts, faces, sign, pts[idx], nrm[idx], volume, density, com, inertia,
                 1.0, "points", True, False, (f"surfel radius {radius * 1e3:.2f} mm",))
     return obj
+
+
+# Bound here rather than in types.py, so that types imports nothing above it (see ObjectModel).
+ObjectModel.from_points = staticmethod(object_from_points)
+
+SEARCH_MESH_FACES = 4000  # the search runs on a decimated copy of larger meshes; the final check on the full mesh
+_search_cache: dict = {}
+
+
+def search_object(obj: ObjectModel, max_faces: int = SEARCH_MESH_FACES) -> ObjectModel:
+    """A decimated copy of a large mesh for the search loop (closest-point cost grows with the mesh); small
+    meshes and clouds are returned as they are. Cached per object (the latest one only: objects are usually
+    planned one after another)."""
+    if obj.is_cloud or len(obj.faces) <= max_faces:
+        return obj
+    key = (id(obj), max_faces)
+    if key not in _search_cache:
+        import trimesh
+
+        try:
+            mesh = trimesh.Trimesh(obj.vertices, obj.faces, process=False).simplify_quadric_decimation(
+                face_count=max_faces)
+        except Exception as e:  # fast-simplification missing or failed: search on the full mesh
+            warnings.warn(f"mesh decimation unavailable ({e}); searching on the full {len(obj.faces)}-face mesh")
+            return obj
+        pts, nrm = obj.numpy_surface()
+        _search_cache.clear()
+        # winding numbers only where the decimated mesh is open: normal-sign queries are several times cheaper
+        sign = ObjectModel.SIGN_NORMAL if mesh.is_watertight else ObjectModel.SIGN_WINDING
+        _search_cache[key] = (obj, _make(obj.name + "_search", obj.device, mesh.vertices, mesh.faces,
+                                         sign, pts, nrm, obj.volume, obj.mass / max(obj.volume, 1e-12),
+                                         obj.center_of_mass, obj.inertia, obj.scale, obj.source, False, False, ()))
+    return _search_cache[key][1]

@@ -4,15 +4,16 @@ joint barrier margin 20% of the range) and from tuning on shipped hands and obje
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 
 from .errors import OptionsError
+from .option_base import Options, check_numbers, check_positive, check_within
 
 __all__ = ["PlanOptions"]
 
 
 @dataclass(frozen=True)
-class PlanOptions:
+class PlanOptions(Options):
     # energy weights (DiPGrasp: E_p 2.0, E_n 1e-3, E_fc 0.1, joint barrier 2.0)
     weight_point_plane: float = 2.0
     weight_normal: float = 1e-3
@@ -58,31 +59,15 @@ class PlanOptions:
     max_grasps: int = 1_000_000  # plan() refuses more (README, "Reliability"): 10^7 would take weeks on a CPU
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or v != v:
-                raise OptionsError(f"PlanOptions.{f.name} must be a number, got {v!r}")
-        positive = ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint", "fc_contacts",
-                    "match_max_distance", "collision_query_distance", "contact_distance", "barrier_object_points", "memory_budget_mb", "grad_clip",
-                    "max_grasps"]
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise OptionsError(f"PlanOptions.{name} must be > 0, got {getattr(self, name)}")
-        for name in ["fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction", "pregrasp_open_fraction"]:
-            if not 0 <= getattr(self, name) <= 1:
-                raise OptionsError(f"PlanOptions.{name} must be within [0, 1], got {getattr(self, name)}")
+        check_numbers(self)  # cuda_graph is a bool: bools pass as numbers here
+        check_positive(self, ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint",
+                              "fc_contacts", "match_max_distance", "collision_query_distance", "contact_distance",
+                              "barrier_object_points", "memory_budget_mb", "grad_clip", "max_grasps"])
+        check_within(self, ["fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction",
+                            "pregrasp_open_fraction"])
         if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
             raise OptionsError("PlanOptions: beta1, beta2 must be in (0, 1) and lr_decay in (0, 1]")
 
     @property
     def total_steps(self) -> int:
         return self.outer_steps * self.inner_steps
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def replace(self, **changes) -> "PlanOptions":
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise OptionsError(f"unknown PlanOptions fields {sorted(unknown)}")
-        return replace(self, **changes)

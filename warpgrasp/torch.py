@@ -12,7 +12,6 @@ never imports torch; this module imports it when one of its functions or classes
 
 from __future__ import annotations
 
-import numpy as np
 import warp as wp
 
 from .contact_maps import GAMMA, SHARPNESS, contact_map_from_points, object_points
@@ -87,37 +86,30 @@ class _ContactMapRunner:
 
 class _EnergyRunner:
     def __init__(self, hand, obj, options=None):
+        from .object_model import search_object
         from .options import PlanOptions
-        from .planner import search_object, self_collision_mask
 
         self.hand, self.obj = hand, search_object(obj)
         self.opt = options or PlanOptions()
         if not isinstance(self.opt, PlanOptions):
             raise OptionsError(f"options must be a PlanOptions, got {type(self.opt).__name__}")
-        self.mask = self_collision_mask(hand)
 
     def forward(self, pose):
-        """DiPGrasp total energy [B] with the planner's wiring (planner._Batch): nearest points re-matched at
-        this pose (constants of the gradient, as in the planner's steps)."""
+        """DiPGrasp total energy [B] through the search engine (warpgrasp.search, the planner's terms): nearest
+        points re-matched at this pose (constants of the gradient, as in the planner's steps)."""
         import torch
 
-        from .planner import _Batch
+        from .search import PLAN_TERMS, Search
 
         dev, p32, g32, pose_wp = _pose_in(self.hand, pose)
         B = p32.shape[0]
         with _stream(dev), wp.ScopedDevice(dev):
-            batch = _Batch(self.hand, self.obj, np.zeros((B, self.hand.pose_size)), self.opt, self.mask)
-            batch.pose = pose_wp
+            search = Search(self.hand, self.obj, pose_wp, self.opt, PLAN_TERMS)
             out_t = torch.zeros(B, dtype=torch.float32, device=pose.device)
             out_wp = wp.from_torch(out_t, dtype=wp.float32, requires_grad=True)
             tape = wp.Tape()
-            with tape:
-                batch.kinematics()
-            batch.rematch()
-            batch.collision_query()
-            with tape:
-                batch.energies(out_wp, batch.weights())
-        return out_t, (tape, pose_wp, g32, out_wp, batch)
+            search.record_energy(tape, out_wp)
+        return out_t, (tape, pose_wp, g32, out_wp, search)
 
 
 def _backward(saved, grad_out, dtype):

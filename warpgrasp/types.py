@@ -16,7 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-__all__ = ["HandModel", "ObjectModel", "POSE_JOINT_START"]
+from .kernels.hand_shapes import HandShapes
+
+__all__ = ["HandModel", "ObjectModel", "SceneObstacles", "POSE_JOINT_START"]
 
 POSE_JOINT_START = 9
 
@@ -82,13 +84,14 @@ class HandModel:
     check_local: wp.array  # vec3, m, link frame
     check_normal_local: wp.array  # vec3, unit, link frame
 
-    _keep_alive: tuple = field(default=(), repr=False)  # wp.Mesh objects behind shape_mesh ids
+    # Hand-only constants, computed once by load_hand
+    self_collision_mask: np.ndarray  # int [L, L]: 1 where link a's samples are checked against link b's shapes
+    shapes: HandShapes  # the shape_* / link_* arrays above plus the mask, as the one struct the kernels take
+    link_finger: np.ndarray  # int [L]: finger of each link (0 .. finger_count - 1), -1 for the palm and the links
+    # above it or shared by several fingers (hand_model.finger_membership: one finger per fingertip branch)
+    finger_count: int  # fingers of the hand: tips below the palm with a moving joint between them and the palm
 
-    @property
-    def shape_inputs(self) -> tuple:
-        """The shape arrays in the order the collision kernels take them (after their point inputs)."""
-        return (self.shape_link, self.shape_type, self.shape_rot, self.shape_pos, self.shape_size, self.shape_mesh,
-                self.shape_bound_radius, self.link_shape_start, self.link_bound_centre, self.link_bound_radius)
+    _keep_alive: tuple = field(default=(), repr=False)  # wp.Mesh objects behind shape_mesh ids
 
     @property
     def dof(self) -> int:
@@ -176,16 +179,25 @@ class ObjectModel:
         """(points [N, 3], normals [N, 3]) as numpy."""
         return self.surface_points.numpy(), self.surface_normals.numpy()
 
-    @staticmethod
-    def from_points(points, normals=None, name: str = "points", device=None, surfel_radius=None,
-                    density: float = 500.0, num_samples: int | None = None, viewpoint=None, closed: bool = True):
-        """See warpgrasp.object_model.object_from_points."""
-        from .object_model import object_from_points
-
-        return object_from_points(points, normals, name=name, device=device, surfel_radius=surfel_radius,
-                                  density=density, num_samples=num_samples, viewpoint=viewpoint, closed=closed)
+    # ObjectModel.from_points(points, normals=None, ...) is warpgrasp.object_model.object_from_points, bound
+    # there when the package loads, so that this module imports nothing above it.
 
     def __repr__(self) -> str:
         kind = "cloud" if self.is_cloud else ("mesh" if self.watertight else "open mesh")
         return (f"ObjectModel(name={self.name!r}, {kind}, faces={len(self.faces)}, samples={self.surface_count}, "
                 f"extent={self.extent:.3f} m, mass={self.mass:.3f} kg, device={self.device!r})")
+
+
+class SceneObstacles:
+    """What the hand must avoid besides the object: an obstacle surfel cloud (ObjectModel or None) and a support
+    plane (a, b, c, d), unit normal toward the free side, or None. shell_depth (m): how far behind a visible
+    obstacle surface space counts as occupied (partial views)."""
+
+    def __init__(self, cloud: ObjectModel | None, plane: np.ndarray | None, shell_depth: float = 0.035):
+        self.cloud = cloud
+        self.plane = None if plane is None else np.asarray(plane, dtype=np.float64)
+        self.shell_depth = float(shell_depth)
+
+    def __repr__(self):
+        n = 0 if self.cloud is None else len(self.cloud.vertices) // 7
+        return f"SceneObstacles(points={n}, plane={None if self.plane is None else np.round(self.plane, 4).tolist()})"

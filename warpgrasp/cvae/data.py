@@ -11,7 +11,7 @@
 
 Build it from arrays (`ContactMapData.from_arrays`) or from a dataset folder (`ContactMapData.from_dataset_dir`),
 normally one written by `warpgrasp dataset` (warpgrasp/datasets/format.py), read through
-`warpgrasp.datasets` (which checks each shard's sha256) when that module is installed, else directly:
+`warpgrasp.datasets` (which checks each shard's sha256); folders in the other layouts below are read directly:
 
     DIR/manifest.json   {"objects": {name: {...}} or [{"name", "source", "sha256", "scale"}],
                          "shards": {key: {"file": "shards/....npz", "hand", "object", "task", ...}} or [path, ...]}
@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from warpgrasp.errors import WarpGraspError
-
+from ..datasets.format import open_dataset
+from ..errors import WarpGraspError
 from .model import CVAEError
 
 __all__ = ["ContactMapData"]
@@ -178,25 +178,9 @@ class ContactMapData:
 
 # -- dataset folders --------------------------------------------------------------------------------------------
 
-def _open_dataset_api():
-    """warpgrasp.datasets' opener (open / open_dataset), or None when that part of the package is absent."""
-    import importlib
-
-    for mod, name in (("warpgrasp.datasets", "open"), ("warpgrasp.datasets", "open_dataset"),
-                      ("warpgrasp.datasets.format", "open_dataset")):
-        try:
-            m = importlib.import_module(mod)
-        except ImportError:
-            continue
-        fn = getattr(m, name, None)
-        if callable(fn):
-            return fn
-    return None
-
-
-def _shards_via_api(path: str, opener):
+def _shards_via_api(path: str):
     """(hand, object, file, arrays, meta) per shard through warpgrasp.datasets (checks shard sha256s)."""
-    ds = opener(path)
+    ds = open_dataset(path)
     out = []
     for sh in ds:
         out.append((str(sh.hand), str(sh.object), sh.entry.get("file", sh.key), sh.arrays, sh.meta))
@@ -255,10 +239,9 @@ def _first(arrays: dict, keys):
 
 
 def _read_dataset_dir(path: str, keep: str = "success") -> ContactMapData:
-    opener = _open_dataset_api()
-    if opener is not None and os.path.isfile(os.path.join(path, "manifest.json")):
+    if os.path.isfile(os.path.join(path, "manifest.json")):
         try:
-            shards, manifest = _shards_via_api(path, opener)
+            shards, manifest = _shards_via_api(path)
         except WarpGraspError:
             raise
         except Exception:  # a layout warpgrasp.datasets does not read: fall back to the files

@@ -41,7 +41,7 @@ from warpgrasp.errors import WarpGraspError
 
 __all__ = ["ContactCVAEConfig", "ContactCVAE", "PointMLP", "kl_divergence", "normalise_points",
            "sharpen_maps", "CVAEError", "save_checkpoint", "read_checkpoint", "load_model",
-           "sample_contact_maps"]
+           "sample_contact_maps", "torch_device"]
 
 
 @dataclass
@@ -241,7 +241,7 @@ def save_checkpoint(path, model: ContactCVAE, **extra) -> None:
 
     `extra` holds plain values (ints, floats, strings, lists, dicts, tensors) so that `torch.load(...,
     weights_only=True)` reads it: epoch, history, optimizer state, training arguments, data summary."""
-    from warpgrasp.grasps import atomic_write
+    from warpgrasp.io import atomic_write
 
     ckpt = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "config": model.config.to_dict(),
             "num_parameters": model.num_parameters(),
@@ -282,10 +282,11 @@ def load_model(path, device: str = "cpu") -> ContactCVAE:
     except (KeyError, RuntimeError, ValueError, TypeError) as e:
         raise CVAEError(f"{path}: checkpoint does not match the ContactCVAE network ({e})") from e
     model.checkpoint_info = {k: v for k, v in ckpt.items() if k not in ("state_dict", "optimizer")}
-    return model.to(_torch_device(device)).eval()
+    return model.to(torch_device(device)).eval()
 
 
-def _torch_device(device) -> torch.device:
+def torch_device(device) -> torch.device:
+    """The torch.device for a device name ("cpu", "cuda", "cuda:N"; None: CPU); CVAEError when unusable."""
     if device is None:
         return torch.device("cpu")
     try:

@@ -29,20 +29,21 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from ..option_base import Options
 from .data import ContactMapData
-from .model import (ContactCVAE, ContactCVAEConfig, CVAEError, _torch_device, kl_divergence, read_checkpoint,
-                    save_checkpoint)
+from .model import (ContactCVAE, ContactCVAEConfig, CVAEError, kl_divergence, read_checkpoint, save_checkpoint,
+                    torch_device)
 
 __all__ = ["KLSchedule", "reconstruction_loss", "cvae_loss", "train", "TrainOptions", "export_weights"]
 
 
 @dataclass(frozen=True)
-class KLSchedule:
+class KLSchedule(Options):
     """beta(epoch) of the KL term; see the module docstring for each kind's formula."""
 
     kind: str = "gendexgrasp"
@@ -73,12 +74,9 @@ class KLSchedule:
             return float(self.beta_max * min(1.0, (e % self.cycle_epochs) / (self.ratio * self.cycle_epochs)))
         return float(self.beta_max)
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
 
 @dataclass(frozen=True)
-class TrainOptions:
+class TrainOptions(Options):
     """Loss settings (module docstring). Stored in the checkpoint; resume refuses different ones."""
 
     recon: str = "attn_rmse"
@@ -95,11 +93,6 @@ class TrainOptions:
             object.__setattr__(self, "kl", KLSchedule(**self.kl))
         if self.recon_weight <= 0 or self.attn_alpha < 0 or self.grad_clip < 0 or self.weight_decay < 0:
             raise CVAEError(f"recon_weight must be > 0, attn_alpha, grad_clip, weight_decay >= 0; got {self}")
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["kl"] = self.kl.to_dict()
-        return d
 
 
 def reconstruction_loss(pred: torch.Tensor, target: torch.Tensor, kind: str = "attn_rmse",
@@ -191,7 +184,7 @@ def train(data, out_path, epochs: int = 36, batch_size: int = 32, lr: float = 1e
     if len(data) == 0:
         raise CVAEError("no contact maps to train on")
     options = options or TrainOptions()
-    dev = _torch_device(device)
+    dev = torch_device(device)
     out_path = os.fspath(out_path)
 
     train_set, val_set = data.split(val_fraction, seed)

@@ -101,7 +101,7 @@ def to_dexgraspnet(ds: Dataset, hand: str | None = None, objects=None) -> dict:
 
 def save_dexgraspnet(ds: Dataset, out_dir: str) -> list:
     """Write out_dir/<hand>/<object>.npy for every hand and object; returns the paths written."""
-    from ..grasps import atomic_write
+    from ..io import atomic_write
 
     paths = []
     for hand in sorted({s.hand for s in ds}):
@@ -161,7 +161,7 @@ def to_arrow(ds: Dataset):
 
 def to_parquet(ds: Dataset, path: str) -> str:
     """Write the flat table as one parquet file (atomically); needs pyarrow."""
-    from ..grasps import atomic_write
+    from ..io import atomic_write
 
     _pyarrow()
     import pyarrow.parquet as pq

@@ -57,7 +57,7 @@ import zipfile
 import numpy as np
 
 from ..errors import WarpGraspError
-from ..grasps import _json_default, atomic_write  # one numpy-aware JSON encoder for grasp files and datasets
+from ..io import atomic_write, dump_json, dumps_json  # one numpy-aware JSON encoder for grasp files and datasets
 
 __all__ = ["SCHEMA_VERSION", "MANIFEST", "SHARD_DIR", "DatasetError", "Dataset", "Shard", "VerifyReport",
            "open_dataset", "verify", "read_manifest", "sha256_file", "write_npz", "read_npz", "shard_name"]
@@ -92,7 +92,7 @@ def sha256_bytes(data: bytes) -> str:
 
 
 def dumps(obj, **kw) -> str:
-    return json.dumps(obj, default=_json_default, **kw)
+    return dumps_json(obj, **kw)
 
 
 def write_npz(path: str, arrays: dict, metadata: dict | None = None) -> None:
@@ -124,13 +124,7 @@ def read_npz(path: str, data: bytes | None = None) -> tuple[dict, dict]:
 
 
 def write_json(path: str, obj) -> None:
-    text = dumps(obj, indent=1, sort_keys=False) + "\n"
-
-    def write(tmp):
-        with builtins.open(tmp, "w") as f:
-            f.write(text)
-
-    atomic_write(path, write)
+    dump_json(obj, path, indent=1, sort_keys=False)
 
 
 def safe_name(name: str) -> str:

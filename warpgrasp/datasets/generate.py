@@ -16,6 +16,7 @@ import warnings
 
 import numpy as np
 
+from .._version import __version__
 from .format import SCHEMA_VERSION, DatasetError, safe_name, sha256_bytes, sha256_file, shard_name
 from .writer import DatasetWriter, config_hash, write_shard
 
@@ -202,15 +203,13 @@ def run_task(task: dict, settings: dict, root: str, device: str | None = None) -
     if settings.get("relax"):
         arrays["planned_pose"] = pick(planned.pose, np.float64)
     if settings.get("contact_maps"):
-        from ..contact_maps import contact_map  # only when asked: optional module
+        from ..contact_maps import contact_map  # imported when asked: keeps plain generation's imports light
 
         pts, nrm = obj.numpy_surface()
         cm = contact_map(hand, obj, arrays["pose"]) if len(idx) else np.zeros((0, len(pts)))
         arrays["contact_map"] = np.asarray(cm, dtype=np.float32).reshape(len(idx), len(pts))
         arrays["object_points"] = pts.astype(np.float32)
         arrays["object_normals"] = nrm.astype(np.float32)
-    from .. import __version__
-
     m_hash = mesh_sha256(obj)
     counts = {"planned": int(B), "valid": int(np.sum(g.valid)) if g.valid is not None else 0,
               "success": int(np.sum(rep.success)), "kept": int(len(idx))}
@@ -291,7 +290,6 @@ def generate(hands, objects, per_object: int, out: str, seed: int = 0, task_size
     Rerunning the same call skips finished shards. Ctrl-C keeps finished shards and updates the manifest, then
     raises KeyboardInterrupt. use_ray: run the tasks as Ray tasks (`address`: an existing cluster, "auto").
     """
-    from .. import __version__
     from ..options import PlanOptions
     from ..sim import SimOptions
 
@@ -305,13 +303,6 @@ def generate(hands, objects, per_object: int, out: str, seed: int = 0, task_size
         raise DatasetError(f"task_size must be > 0, got {task_size}")
     if int(seed) < 0:
         raise DatasetError(f"seed must be >= 0, got {seed}")
-    if contact_maps:
-        try:
-            import importlib
-
-            importlib.import_module("warpgrasp.contact_maps")
-        except ImportError as e:
-            raise DatasetError(f"contact maps need warpgrasp.contact_maps, which is not available ({e})") from e
     if use_ray:
         from .ray_runner import require_ray
 
@@ -364,7 +355,7 @@ def generate(hands, objects, per_object: int, out: str, seed: int = 0, task_size
         if use_ray and pending:
             from .ray_runner import run_ray
 
-            run_ray(pending, settings, os.path.abspath(out), on_done, on_fail, address=address,
+            run_ray(run_task, pending, settings, os.path.abspath(out), on_done, on_fail, address=address,
                     max_retries=max_retries, device=device)
         else:
             for t in pending:

@@ -34,18 +34,24 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 import numpy as np
-import warp as wp
 
+from ..checks import assemble_grasps
+from ..devices import check_same_device
 from ..errors import OptionsError
+from ..object_model import search_object
+from ..option_base import Options
+from ..options import PlanOptions
+from ..planner import collision_free_seeds, plan_metadata
+from ..search import PLAN_TERMS, Search
 
 __all__ = ["MalaOptions", "mala_sample"]
 
 
 @dataclass(frozen=True)
-class MalaOptions:
+class MalaOptions(Options):
     steps: int = 200  # MALA steps per chain
     temperature: float = 0.05  # T_0, in units of the planner's energy
     temperature_decay: float = 0.8  # T_k = T_0 * decay ** (k // annealing_period)
@@ -68,42 +74,6 @@ class MalaOptions:
         if self.rms_decay >= 1:
             raise OptionsError(f"MalaOptions.rms_decay must be in (0, 1), got {self.rms_decay}")
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def replace(self, **changes) -> "MalaOptions":
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise OptionsError(f"unknown MalaOptions fields {sorted(unknown)}")
-        return replace(self, **changes)
-
-
-class _Energy:
-    """E(x) and grad E(x) [B] / [B, D] of the planner's energy at host poses, through planner._Batch."""
-
-    def __init__(self, hand, obj, pose, popt):
-        from .. import planner
-
-        self.batch = planner._Batch(hand, obj, pose, popt, planner.self_collision_mask(hand))
-        self.weights = self.batch.weights()
-
-    def __call__(self, pose: np.ndarray):
-        b = self.batch
-        b.pose.assign(np.ascontiguousarray(pose, dtype=np.float32))
-        with wp.ScopedDevice(b.device):
-            tape = wp.Tape()
-            b.energy.zero_()
-            with tape:
-                b.kinematics()
-            b.rematch()
-            b.collision_query()
-            with tape:
-                b.energies(b.energy, self.weights)
-            tape.backward(grads={b.energy: b.ones})
-            e = b.energy.numpy().astype(np.float64)
-            g = b.pose.grad.numpy().astype(np.float64)
-            tape.zero()
-        return e, g
 
 
 def _orthonormalise(pose: np.ndarray) -> np.ndarray:
@@ -118,9 +88,6 @@ def mala_sample(hand, obj, num_grasps: int, seed: int = 0, options: MalaOptions 
                 plan_options=None, return_stats: bool = False):
     """Sample `num_grasps` grasps by annealed MALA (module docstring). Returns Grasps (valid first, by energy, the
     planner's final check and metadata) or (Grasps, stats) with per-step acceptance rates and temperatures."""
-    from .. import planner
-    from ..options import PlanOptions
-
     mopt = options or MalaOptions()
     popt = plan_options or PlanOptions()
     if not isinstance(mopt, MalaOptions):
@@ -128,16 +95,15 @@ def mala_sample(hand, obj, num_grasps: int, seed: int = 0, options: MalaOptions 
     num_grasps = int(num_grasps)
     if num_grasps < 0:
         raise OptionsError(f"num_grasps must be >= 0, got {num_grasps}")
-    planner._check_devices(hand, obj)
+    check_same_device(hand, obj)
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    x = planner._collision_free_seeds(hand, obj, num_grasps, rng, popt) if num_grasps else \
+    x = collision_free_seeds(hand, obj, num_grasps, rng, popt) if num_grasps else \
         np.zeros((0, hand.pose_size))
     B, D = x.shape
     stats = {"acceptance": [], "temperature": []}
     if B:
-        search = planner.search_object(obj)
-        energy = _Energy(hand, search, x, popt)
+        energy = Search(hand, search_object(obj), x, popt, PLAN_TERMS).energy_and_gradient
         rng_j = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
         eta0 = np.concatenate([np.full(3, mopt.eta_translation), np.full(6, mopt.eta_rotation),
                                np.minimum(mopt.eta_joint, mopt.eta_joint * rng_j / 1.5)])
@@ -169,8 +135,8 @@ def mala_sample(hand, obj, num_grasps: int, seed: int = 0, options: MalaOptions 
             stats["temperature"].append(float(T))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        grasps = planner._assemble(hand, obj, x, popt)
-    grasps.metadata.update(planner._metadata(hand, obj, popt, seed, num_grasps, B, time.perf_counter() - t0))
+        grasps = assemble_grasps(hand, obj, x, popt)
+    grasps.metadata.update(plan_metadata(hand, obj, popt, seed, num_grasps, B, time.perf_counter() - t0))
     grasps.metadata.update({"method": "mala", "mala_options": mopt.to_dict(),
                             "mean_acceptance": float(np.mean(stats["acceptance"])) if stats["acceptance"] else None})
     grasps = grasps.sorted()

@@ -1,6 +1,7 @@
 """Run dataset tasks on Ray (one machine or a cluster of any size).
 
-Each task is a `ray.remote` call of the same `generate.run_task` the serial path runs, with a resource request:
+Each task is a `ray.remote` call of the task function the caller passes (`generate` passes its `run_task`, the
+function the serial path runs), with a resource request:
 num_gpus=1 when the cluster has GPUs (the worker then plans and simulates on "cuda:0", the GPU Ray assigned to it)
 and --device is not cpu, else num_cpus=1. Failed tasks are retried (max_retries, application errors included);
 a task that still fails is recorded in the manifest's `failed` map and the others go on.
@@ -32,12 +33,6 @@ def require_ray():
     return ray
 
 
-def _ray_task(task, settings, root, device):
-    from .generate import run_task
-
-    return run_task(task, settings, root, device)
-
-
 def _runtime_env() -> dict | None:
     """PYTHONPATH for workers when warpgrasp runs from a source checkout (not installed in site-packages)."""
     import warpgrasp
@@ -50,8 +45,16 @@ def _runtime_env() -> dict | None:
     return {"env_vars": {"PYTHONPATH": os.pathsep.join(dict.fromkeys(paths))}}
 
 
-def run_ray(tasks, settings, root, on_done, on_fail, address=None, max_retries=3, device=None,
+def run_ray(task_fn, tasks, settings, root, on_done, on_fail, address=None, max_retries=3, device=None,
             max_in_flight: int | None = None) -> None:
+    """Run task_fn(task, settings, root, device) -> result dict for every task as Ray tasks.
+
+    task_fn must be importable by name on the workers (a module-level function, as `generate.run_task`); its result
+    has result["entry"]["file"], the shard it wrote under root. on_done(task, result) / on_fail(task, message) are
+    called on the driver as tasks finish.
+    """
+    if not callable(task_fn):
+        raise DatasetError(f"run_ray needs the task function first, got {type(task_fn).__name__}")
     ray = require_ray()
     started = False
     env = _runtime_env()
@@ -75,8 +78,8 @@ def run_ray(tasks, settings, root, on_done, on_fail, address=None, max_retries=3
         s = dict(settings)
         if not use_gpu:
             s["sim_threads"] = 1  # one CPU per task: MuJoCo on one thread
-        remote = ray.remote(_ray_task).options(max_retries=int(max_retries), retry_exceptions=True, **opts,
-                                               **({"runtime_env": env} if env else {}))
+        remote = ray.remote(task_fn).options(max_retries=int(max_retries), retry_exceptions=True, **opts,
+                                             **({"runtime_env": env} if env else {}))
         window = int(max_in_flight or max(4, 2 * slots))
         queue = list(tasks)
         in_flight: dict = {}

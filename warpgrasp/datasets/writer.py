@@ -1,6 +1,6 @@
 """Safe writes: shards (workers) and the manifest (driver only).
 
-Every file is written to a temporary name and renamed (`warpgrasp.grasps.atomic_write`), so a reader or a rerun
+Every file is written to a temporary name and renamed (`warpgrasp.io.atomic_write`), so a reader or a rerun
 never sees half a file. Order per task: the worker writes its shard, then the driver adds it to the manifest and
 rewrites the manifest. A job killed between the two leaves a complete shard that the manifest does not list yet;
 the next run of the same command adopts it (its metadata names the task and the settings hash) instead of

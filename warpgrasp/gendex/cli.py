@@ -51,9 +51,8 @@ def load_contact_maps(path: str, obj):
 
 
 def sample_maps(model_path: str, obj, k: int, seed: int = 0):
-    """k contact maps [k, N] on obj's surface samples from the CVAE in warpgrasp.cvae (imported here, lazily)."""
-    import importlib
-
+    """k contact maps [k, N] on obj's surface samples from the CVAE in warpgrasp.cvae (imported here, lazily:
+    it needs torch, an optional dependency)."""
     import numpy as np
 
     from ..errors import OptionsError
@@ -61,24 +60,13 @@ def sample_maps(model_path: str, obj, k: int, seed: int = 0):
     if not os.path.isfile(model_path):
         raise FileNotFoundError(f"model file '{model_path}' does not exist")
     try:
-        cvae = importlib.import_module("warpgrasp.cvae")
-    except ModuleNotFoundError as e:
-        if e.name is not None and "warpgrasp.cvae".startswith(e.name):
-            raise OptionsError("--model needs the contact-map CVAE (warpgrasp.cvae), which is not part of this "
-                               "build; pass --contact-map maps.npy to fit given maps instead") from None
-        raise OptionsError(f"--model needs warpgrasp.cvae, which could not import '{e.name}' (install torch: "
-                           f"pip install '.[torch]')") from None
-    if not hasattr(cvae, "sample_contact_maps"):
-        raise OptionsError("warpgrasp.cvae has no sample_contact_maps(model, obj, k); this build's CVAE is incomplete")
-    import inspect
-
+        from ..cvae import load_model, sample_contact_maps
+    except ImportError as e:  # torch missing: the message says what to install
+        raise OptionsError(f"--model needs the contact-map CVAE: {e}; or pass --contact-map maps.npy to fit "
+                           f"given maps instead") from None
     torch_device = "cuda" if obj.device.startswith("cuda") else "cpu"
-    model = cvae.load_model(model_path, device=torch_device) if hasattr(cvae, "load_model") else model_path
-    kwargs = {"seed": seed} if "seed" in inspect.signature(cvae.sample_contact_maps).parameters else {}
-    maps = cvae.sample_contact_maps(model, obj, k, **kwargs)
-    if hasattr(maps, "detach"):
-        maps = maps.detach().cpu().numpy()
-    maps = np.atleast_2d(np.asarray(maps, dtype=np.float64))
+    model = load_model(model_path, device=torch_device)
+    maps = np.atleast_2d(np.asarray(sample_contact_maps(model, obj, k, seed=seed), dtype=np.float64))
     if maps.shape != (k, obj.surface_count):
         raise OptionsError(f"the CVAE returned contact maps of shape {maps.shape}; expected [{k}, {obj.surface_count}]")
     return maps

@@ -10,15 +10,16 @@ parallel_jaw / box: 16 random starts, 300 steps).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 
 from ..errors import OptionsError
+from ..option_base import Options, check_nonnegative, check_numbers, check_positive, check_within
 
 __all__ = ["FitOptions"]
 
 
 @dataclass(frozen=True)
-class FitOptions:
+class FitOptions(Options):
     # energy E = weight_contact * E_c + weight_penetration * E_pen + weight_joint_limit * E_joint (+ self)
     contact_loss: str = "l1"  # "l1": mean |C - C_t| (code; fits better here); "l2": mean (C - C_t)^2
     weight_contact: float = 1.0
@@ -48,37 +49,20 @@ class FitOptions:
     contact_distance: float = 0.005  # m
     max_penetration_mm: float = 1.0
     min_contact_links: int = 2
+    # batching: starts run in chunks of at most this much working memory (a multiple of the starts per map)
+    memory_budget_mb: float = 1024.0
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("contact_loss", "joint_init"):
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
-                raise OptionsError(f"FitOptions.{f.name} must be a number, got {v!r}")
+        check_numbers(self, skip=("contact_loss", "joint_init"), allow_bool=False)
         if self.contact_loss not in ("l1", "l2"):
             raise OptionsError(f"FitOptions.contact_loss must be 'l1' or 'l2', got {self.contact_loss!r}")
         if self.joint_init not in ("random", "open"):
             raise OptionsError(f"FitOptions.joint_init must be 'random' or 'open', got {self.joint_init!r}")
-        for name in ["steps", "lr_translation", "lr_rotation", "lr_joint", "num_starts", "grad_clip",
-                     "penetration_object_points", "start_distance_scale", "contact_distance"]:
-            if getattr(self, name) <= 0:
-                raise OptionsError(f"FitOptions.{name} must be > 0, got {getattr(self, name)}")
-        for name in ["weight_contact", "weight_penetration", "weight_joint_limit", "weight_self_collision",
-                     "penetration_margin", "max_penetration_mm", "min_contact_links"]:
-            if getattr(self, name) < 0:
-                raise OptionsError(f"FitOptions.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ["joint_margin_fraction", "joint_init_scale"]:
-            if not 0 <= getattr(self, name) <= 1:
-                raise OptionsError(f"FitOptions.{name} must be within [0, 1], got {getattr(self, name)}")
+        check_positive(self, ["steps", "lr_translation", "lr_rotation", "lr_joint", "num_starts", "grad_clip",
+                              "penetration_object_points", "start_distance_scale", "contact_distance",
+                              "memory_budget_mb"])
+        check_nonnegative(self, ["weight_contact", "weight_penetration", "weight_joint_limit", "weight_self_collision",
+                                 "penetration_margin", "max_penetration_mm", "min_contact_links"])
+        check_within(self, ["joint_margin_fraction", "joint_init_scale"])
         if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
             raise OptionsError("FitOptions: beta1, beta2 must be in (0, 1) and lr_decay in (0, 1]")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def replace(self, **changes) -> "FitOptions":
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise OptionsError(f"unknown FitOptions fields {sorted(unknown)}")
-        return replace(self, **changes)

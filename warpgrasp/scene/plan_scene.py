@@ -2,13 +2,13 @@
 
 The target instance's points become the object (`ObjectModel.from_points`: surfels, normals given or estimated).
 Every other point off the table plane becomes one obstacle surfel cloud (voxel-thinned, cropped to the hand's
-reach around the target), and the support plane a half-space. The search is the planner's `_Batch` with three
-more terms (`_SceneBatch`):
+reach around the target), and the support plane a half-space. The search is the engine of warpgrasp.search
+with the planner's terms and three more (search.SCENE_TERMS), the obstacles an argument of the same engine:
 
     collision_scene  hand collision samples vs the obstacle cloud   (kernels.energies.hand_object_barrier_kernel,
                      nearest obstacle points from kernels.matching.match_near_points_kernel, re-queried each step)
     object_scene     obstacle points vs the hand's shapes            (kernels.energies.object_hand_barrier_kernel)
-    table            hand collision samples vs the half-space        (half_space_barrier_kernel below)
+    table            hand collision samples vs the half-space        (kernels.scene.half_space_barrier_kernel)
 
 each weighted by PlanOptions.weight_collision with the hand's object barrier threshold. Seeds sit on the target
 only, on points whose normal does not face the table, and must start clear of the target, the obstacles and the
@@ -28,21 +28,23 @@ import warnings
 import numpy as np
 import warp as wp
 
+from ..checks import empty_grasps, final_check
+from ..devices import check_same_device
 from ..errors import ObjectError, OptionsError
 from ..grasps import Grasps
-from ..kernels import checks, energies, matching
-from ..kernels.barriers import barrier
+from ..kernels import checks as check_kernels
+from ..kernels import scene as scene_kernels
 from ..kinematics import forward_kinematics, hand_samples, to_pose_array, transform_samples
 from ..object_model import estimate_normals, object_from_points
 from ..options import PlanOptions
-from ..planner import (TERMS, _Batch, _check_devices, _chunk_size, _chunks, _metadata, final_check, pregrasp_poses,
-                       self_collision_mask, squeeze_poses)
+from ..planner import plan_metadata
+from ..pregrasp import pregrasp_poses, squeeze_poses
+from ..search import PLAN_TERMS, SCENE_TERMS, chunk_size, chunks, descend, evaluate
 from ..seeds import seed_poses
-from ..types import HandModel, ObjectModel
+from ..types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["plan_in_scene", "scene_check", "fit_table_plane", "SceneObstacles", "build_obstacles", "SCENE_TERMS"]
 
-SCENE_TERMS = ("collision_scene", "object_scene", "table")
 SHELL_DEPTH = 0.035  # m: occupied depth behind visible obstacle surfaces, in the search and the check. With 2 cm
 # a jaw finger passed 23 mm into a neighbour seen only from the front; with 5 cm the shell also filled the gaps
 # between objects seen obliquely and no grasp was left (test scene: 3 objects 4 cm apart)
@@ -51,69 +53,7 @@ ON_TABLE_TOLERANCE = 0.004  # m: points this close to the table plane are the ta
 DEFAULT_CLEARANCE = 0.002  # m: valid grasps keep every hand surface sample this far from obstacles
 
 
-@wp.kernel
-def half_space_barrier_kernel(
-    points: wp.array2d(dtype=wp.vec3),
-    normal: wp.vec3,
-    offset: float,
-    d_hat: float,
-    weight: float,
-    # outputs
-    energy_out: wp.array(dtype=float),
-):
-    """Support plane: weight * sum_q b(n . z_q + offset; d_hat); launch dim (B, Q), points [B, Q] on the tape,
-    (normal, offset) the plane n . x + offset = 0 with n (unit) pointing to the free side."""
-    b, i = wp.tid()
-    d = wp.dot(normal, points[b, i]) + offset
-    if d < d_hat:
-        wp.atomic_add(energy_out, b, weight * barrier(d, d_hat))
-
-
-@wp.kernel(enable_backward=False)
-def below_plane_depth_kernel(
-    points: wp.array2d(dtype=wp.vec3),
-    normal: wp.vec3,
-    offset: float,
-    # outputs
-    depth_out: wp.array(dtype=float),
-):
-    """Deepest point below the plane, m (0 when none). points [B, P]; depth_out [B], zeroed."""
-    b, i = wp.tid()
-    d = wp.dot(normal, points[b, i]) + offset
-    if d < 0.0:
-        wp.atomic_max(depth_out, b, -d)
-
-
-@wp.kernel(enable_backward=False)
-def min_distance_kernel(
-    mesh: wp.uint64,
-    max_dist: float,
-    points: wp.array2d(dtype=wp.vec3),
-    # outputs
-    dist_out: wp.array(dtype=float),
-):
-    """Smallest unsigned distance of points [B, P] to a mesh, capped at max_dist; dist_out [B] filled with
-    max_dist first."""
-    b, i = wp.tid()
-    q = wp.mesh_query_point_no_sign(mesh, points[b, i], max_dist)
-    if q.result:
-        c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
-        wp.atomic_min(dist_out, b, wp.length(points[b, i] - c))
-
-
 # ------------------------------------------------------------------------------------------------ scene pieces
-class SceneObstacles:
-    """What the hand must avoid: an obstacle surfel cloud (ObjectModel or None) and a plane (n [3], d) or None."""
-
-    def __init__(self, cloud: ObjectModel | None, plane: np.ndarray | None):
-        self.cloud = cloud
-        self.plane = None if plane is None else np.asarray(plane, dtype=np.float64)
-
-    def __repr__(self):
-        n = 0 if self.cloud is None else len(self.cloud.vertices) // 7
-        return f"SceneObstacles(points={n}, plane={None if self.plane is None else np.round(self.plane, 4).tolist()})"
-
-
 def fit_table_plane(points: np.ndarray, up_hint=None, iterations: int = 3):
     """Plane (a, b, c, d), unit normal, a x + b y + c z + d = 0, fitted to points [N, 3] by least squares with
     outlier trimming; the normal points toward up_hint (a point above the table, e.g. the target centroid)."""
@@ -205,7 +145,7 @@ def build_obstacles(hand, points, normals, labels, target, plane, viewpoint=None
         pts, lab = pts[inside], lab[inside]
         nrm = None if nrm is None else nrm[inside]
     if len(pts) < 4:
-        return SceneObstacles(None, plane)
+        return SceneObstacles(None, plane, SHELL_DEPTH)
     if nrm is None:  # per instance, so each one's normals point away from its own centroid (or to the camera)
         nrm = np.zeros_like(pts)
         for k in np.unique(lab):
@@ -216,105 +156,25 @@ def build_obstacles(hand, points, normals, labels, target, plane, viewpoint=None
                 nrm[m] = plane[:3] if plane is not None else np.array([0.0, 0.0, 1.0])
     pts, nrm = _voxel_thin(pts, nrm, OBSTACLE_VOXEL)
     if len(pts) < 4:
-        return SceneObstacles(None, plane)
+        return SceneObstacles(None, plane, SHELL_DEPTH)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cloud = object_from_points(pts, nrm, name="obstacles", device=device, num_samples=min(len(pts), 4096),
                                    closed=False)  # one-sided views: the winding number is meaningless there
-    return SceneObstacles(cloud, plane)
+    return SceneObstacles(cloud, plane, SHELL_DEPTH)
 
 
 # ---------------------------------------------------------------------------------------------------- search
-class _SceneBatch(_Batch):
-    """The planner's batch plus obstacle and table barriers (module docstring)."""
-
-    def __init__(self, hand, obj, pose, opt, pair_mask, scene: SceneObstacles):
-        super().__init__(hand, obj, pose, opt, pair_mask)
-        self.scene = scene
-        obs = scene.cloud
-        if obs is not None:
-            B, Q, d = self.B, hand.collision_count, self.device
-            self.obs_c = wp.zeros((B, Q), dtype=wp.vec3, device=d)
-            self.obs_cn = wp.zeros((B, Q), dtype=wp.vec3, device=d)
-            self.obs_d = wp.zeros((B, Q), dtype=float, device=d)
-            self.obs_lo = wp.vec3(*obs.bbox_min.astype(np.float32))
-            self.obs_hi = wp.vec3(*obs.bbox_max.astype(np.float32))
-            self.obs_points = obs.surface_points[: min(obs.surface_count, 2 * opt.barrier_object_points)]
-        if scene.plane is not None:
-            self.plane_n = wp.vec3(*scene.plane[:3].astype(np.float32))
-            self.plane_d = float(scene.plane[3])
-
-    def collision_query(self):
-        super().collision_query()
-        obs = self.scene.cloud
-        if obs is not None:
-            wp.launch(matching.match_near_points_kernel, dim=(self.B, self.hand.collision_count), device=self.device,
-                      inputs=[obs.mesh.id, obs.sign_method, SHELL_DEPTH, self.obs_lo, self.obs_hi,
-                              self.hand.spec.object_threshold, self.col],
-                      outputs=[self.obs_c, self.obs_cn, self.obs_d], record_tape=False)
-
-    def weights(self):
-        w = super().weights()
-        c = self.opt.weight_collision
-        w.update(collision_scene=c, object_scene=c, table=c)
-        return w
-
-    def energies(self, out, weights):
-        super().energies(out, weights)
-        h, d, B = self.hand, self.device, self.B
-        d_hat = h.spec.object_threshold
-        if self.scene.cloud is not None:
-            if weights.get("collision_scene", 0.0) > 0:
-                wp.launch(energies.hand_object_barrier_kernel, dim=(B, h.collision_count), device=d,
-                          inputs=[self.col, self.obs_c, self.obs_cn, d_hat, weights["collision_scene"]], outputs=[out])
-            if weights.get("object_scene", 0.0) > 0:
-                wp.launch(energies.object_hand_barrier_kernel, dim=(B, self.obs_points.shape[0]), device=d,
-                          inputs=[self.link_rot, self.link_pos, self.obs_points, *h.shape_inputs, d_hat,
-                                  weights["object_scene"]], outputs=[out])
-        if self.scene.plane is not None and weights.get("table", 0.0) > 0:
-            wp.launch(half_space_barrier_kernel, dim=(B, h.collision_count), device=d,
-                      inputs=[self.col, self.plane_n, self.plane_d, d_hat, weights["table"]], outputs=[out])
-
-    def term_values(self) -> dict:
-        out = super().term_values()  # planner terms (kinematics, matching and both collision queries run there)
-        names = TERMS + SCENE_TERMS
-        with wp.ScopedDevice(self.device):
-            for name in SCENE_TERMS:
-                arr = wp.zeros(self.B, dtype=float, device=self.device)
-                self.energies(arr, {t: (1.0 if t == name else 0.0) for t in names})
-                out[name] = arr.numpy().astype(np.float64)
-        return out
-
-
-def _scene_weights(opt):
-    w = _Batch.weights(type("W", (), {"opt": opt})())
-    w.update(collision_scene=opt.weight_collision, object_scene=opt.weight_collision, table=opt.weight_collision)
-    return w
-
-
 def optimize_in_scene(hand, obj, scene: SceneObstacles, pose, opt: PlanOptions, steps=None):
     """The planner's batched local search with the scene terms; returns the optimised poses."""
     steps = opt.total_steps if steps is None else int(steps)
-    mask = self_collision_mask(hand)
-    out = np.empty_like(pose)
-    for a, b in _chunks(len(pose), _chunk_size(hand, opt, hand.device)):
-        batch = _SceneBatch(hand, obj, pose[a:b], opt, mask, scene)
-        batch.run(steps, opt.inner_steps)
-        out[a:b] = batch.pose.numpy()
-    return out
+    return descend(hand, obj, pose, opt, steps, opt.inner_steps, PLAN_TERMS + SCENE_TERMS, obstacles=scene,
+                   cuda_graph=opt.cuda_graph)
 
 
 def evaluate_scene_energy(hand, obj, scene, pose, opt):
     """(total [B], terms {name: [B]}) with the scene terms."""
-    mask = self_collision_mask(hand)
-    w = _scene_weights(opt)
-    totals, terms = [], {t: [] for t in TERMS + SCENE_TERMS}
-    for a, b in _chunks(len(pose), _chunk_size(hand, opt, hand.device)):
-        vals = _SceneBatch(hand, obj, pose[a:b], opt, mask, scene).term_values()
-        totals.append(sum(w[t] * vals[t] for t in terms))
-        for t in terms:
-            terms[t].append(vals[t])
-    return np.concatenate(totals), {t: np.concatenate(v) for t, v in terms.items()}
+    return evaluate(hand, obj, pose, opt, PLAN_TERMS + SCENE_TERMS, obstacles=scene)
 
 
 # ----------------------------------------------------------------------------------------------------- check
@@ -330,7 +190,7 @@ def scene_check(hand: HandModel, obj: ObjectModel, scene: SceneObstacles, pose, 
     B = len(pose)
     obs_pen, table_pen, obs_dist = np.zeros(B), np.zeros(B), np.full(B, 50.0)
     cap = 0.05
-    for a, b in _chunks(B, _chunk_size(hand, opt, d)):
+    for a, b in chunks(B, chunk_size(hand, opt)):
         n = b - a
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
         dense, _ = transform_samples(hand, link_rot, link_pos, "check")
@@ -338,22 +198,16 @@ def scene_check(hand: HandModel, obj: ObjectModel, scene: SceneObstacles, pose, 
         if scene.cloud is not None:
             c = scene.cloud
             depth_h, depth_o = wp.zeros(n, dtype=float, device=d), wp.zeros(n, dtype=float, device=d)
-            lo, hi = wp.vec3(*c.bbox_min.astype(np.float32)), wp.vec3(*c.bbox_max.astype(np.float32))
-            wp.launch(checks.hand_into_object_depth_kernel, dim=(n, hand.check_count), device=d,
-                      inputs=[c.mesh.id, c.sign_method, SHELL_DEPTH, lo, hi, dense], outputs=[depth_h])
-            wp.launch(checks.object_into_hand_depth_kernel, dim=(n, c.surface_count), device=d,
-                      inputs=[c.surface_points, link_rot, link_pos, *hand.shape_inputs], outputs=[depth_o])
+            check_kernels.penetration_depths(hand, c, link_rot, link_pos, dense, c.surface_points, scene.shell_depth,
+                                             depth_h, depth_o)
             dist = wp.full(n, cap, dtype=float, device=d)
-            wp.launch(min_distance_kernel, dim=(n, hand.surface_count), device=d, inputs=[c.mesh.id, cap, surf],
-                      outputs=[dist])
+            scene_kernels.min_distance(c.mesh.id, cap, surf, dist)
             dist_np = dist.numpy()
             obs_pen[a:b] = 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy())
             obs_dist[a:b] = 1e3 * np.where(obs_pen[a:b] > 0, 0.0, dist_np)
         if scene.plane is not None:
             depth_t = wp.zeros(n, dtype=float, device=d)
-            wp.launch(below_plane_depth_kernel, dim=(n, hand.check_count), device=d,
-                      inputs=[dense, wp.vec3(*scene.plane[:3].astype(np.float32)), float(scene.plane[3])],
-                      outputs=[depth_t])
+            scene_kernels.below_plane_depth(scene.plane, dense, depth_t)
             table_pen[a:b] = 1e3 * depth_t.numpy()
     out.update(obstacle_penetration_mm=obs_pen, table_penetration_mm=table_pen, obstacle_distance_mm=obs_dist)
     return out
@@ -487,12 +341,12 @@ def plan_in_scene(hand: HandModel, points, normals, labels, target: int, num_gra
     reach = hand_reach(hand)
     crop = (obj.bbox_min - reach, obj.bbox_max + reach)
     scene = build_obstacles(hand, pts, nrm, lab, target, plane, viewpoint, on_table, crop, hand.device)
-    _check_devices(hand, obj)
+    check_same_device(hand, obj)
     rng = np.random.default_rng(seed)
     seeds = _scene_seeds(hand, obj, scene, num_grasps, rng, opt) if num_grasps else np.zeros((0, hand.pose_size))
     pose = optimize_in_scene(hand, obj, scene, seeds, opt) if len(seeds) else seeds
     grasps = assemble_scene(hand, obj, scene, pose, opt, clearance)
-    grasps.metadata.update(_metadata(hand, obj, opt, seed, num_grasps, len(seeds), time.perf_counter() - t0))
+    grasps.metadata.update(plan_metadata(hand, obj, opt, seed, num_grasps, len(seeds), time.perf_counter() - t0))
     grasps.metadata.update(frame="scene", target_label=target, target_points=int(visible), completed_points=int(len(t_pts) - visible),
                            obstacle_points=0 if scene.cloud is None else int(len(scene.cloud.vertices) // 7),
                            table_plane=None if plane is None else plane.tolist(), clearance=float(clearance))
@@ -501,10 +355,8 @@ def plan_in_scene(hand: HandModel, points, normals, labels, target: int, num_gra
 
 def assemble_scene(hand, obj, scene, pose, opt, clearance=DEFAULT_CLEARANCE) -> Grasps:
     """Grasps with energies (planner + scene terms), the scene check and validity."""
-    names = TERMS + SCENE_TERMS
     if len(pose) == 0:
-        return Grasps(hand.name, hand.dof_names, np.zeros((0, hand.pose_size)), np.zeros(0),
-                      {t: np.zeros(0) for t in names}, np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool))
+        return empty_grasps(hand, PLAN_TERMS + SCENE_TERMS)
     total, terms = evaluate_scene_energy(hand, obj, scene, pose, opt)
     chk = scene_check(hand, obj, scene, pose, opt)
     valid = _scene_valid(chk, opt, clearance)

@@ -1,6 +1,6 @@
 """Refinement of coarse grasps (a network's predictions, another planner's output): a short DiPGrasp descent.
 
-`refine` runs planner.optimize from the given poses for `steps` steps, re-matching the nearest object points at
+`refine` runs the search engine (warpgrasp.search, the planner's DiPGrasp terms) from the given poses for `steps` steps, re-matching the nearest object points at
 every step (inner_steps = 1: coarse poses move far enough in one step that stale correspondences mislead), with
 REFINE_OPTIONS (a faster step decay and less momentum than planning: the first steps travel centimetres, the last
 ones settle), then the planner's final check. The total energy before and after (PlanOptions weights, full mesh) is kept
@@ -13,11 +13,14 @@ import time
 
 import numpy as np
 
+from ..checks import assemble_grasps
+from ..devices import check_same_device
 from ..errors import OptionsError
 from ..grasps import Grasps
 from ..kinematics import check_pose
+from ..object_model import search_object
 from ..options import PlanOptions
-from ..planner import _assemble, _check_devices, evaluate_energy, optimize
+from ..search import PLAN_TERMS, descend, evaluate
 from ..types import HandModel, ObjectModel
 
 __all__ = ["refine", "REFINE_OPTIONS"]
@@ -53,11 +56,14 @@ def refine(hand: HandModel, obj: ObjectModel, grasps, steps: int = 13, options: 
     else:
         pose, meta = grasps, {}
     pose = check_pose(hand, pose, "grasps")
-    _check_devices(hand, obj)
+    check_same_device(hand, obj)
     t0 = time.perf_counter()
-    before = evaluate_energy(hand, obj, pose, opt)[0] if len(pose) else np.zeros(0)
-    out = optimize(hand, obj, pose, opt, steps=steps) if len(pose) and steps > 0 else pose.copy()
-    result = _assemble(hand, obj, out, opt)
+    before = evaluate(hand, obj, pose, opt, PLAN_TERMS)[0] if len(pose) else np.zeros(0)
+    if len(pose) and steps > 0:
+        out = descend(hand, search_object(obj), pose, opt, steps, 1, PLAN_TERMS, cuda_graph=opt.cuda_graph)
+    else:
+        out = pose.copy()
+    result = assemble_grasps(hand, obj, out, opt)
     after = result.energy if len(out) else np.zeros(0)
     meta.update(refine_steps=steps, refine_seconds=time.perf_counter() - t0, refine_options=opt.to_dict(),
                 energy_before=before.tolist(), energy_after=np.asarray(after).tolist(),

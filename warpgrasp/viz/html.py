@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from ..grasps import atomic_write
+from ..io import atomic_write
 from .common import (HAND_RGB, OBJECT_RGB, VizInputError, contact_colors, grasp_link_frames, hand_link_meshes,
                      read_contact_map, read_report, select_grasps, vertex_values)
 

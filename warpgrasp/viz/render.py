@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ..grasps import atomic_write
+from ..io import atomic_write
 from .common import (BACKGROUND_RGB, HAND_RGB, OBJECT_RGB, VizInputError, contact_colors, grasp_link_frames,
                      hand_link_meshes, read_contact_map, select_grasps, vertex_values)
 

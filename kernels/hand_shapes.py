@@ -1,0 +1,182 @@
+"""The hand's collision shapes as one Warp struct, and the one link-culled loop over them that every kernel uses.
+
+Shapes are sorted by link: the shapes of link l are shape_*[link_shape_start[l]:link_shape_start[l + 1]].
+A query point first skips whole links whose bounding sphere is out of reach, then single shapes whose bound
+sphere is, and only then evaluates a signed distance. Three kernels families read the loop's result:
+
+    SHAPES_BARRIER  weight * barrier(sdf, reach)        summed (collision barriers: differentiable)
+    SHAPES_DEPTH    max(-sdf, 0)                        maxed  (final-check penetration depths)
+    SHAPES_LINEAR   weight * relu(reach - sdf)          summed (GenDexGrasp's linear penetration energy)
+"""
+
+import warp as wp
+
+from .barriers import barrier
+from .geometry import SHAPE_MESH, shape_sdf
+
+SHAPES_BARRIER = wp.constant(0)
+SHAPES_DEPTH = wp.constant(1)
+SHAPES_LINEAR = wp.constant(2)
+
+
+@wp.struct
+class HandShapes:
+    """Collision shapes of a hand (HandModel.shapes). S shapes, L links; frames relative to their link."""
+
+    shape_link: wp.array(dtype=int)  # [S] link of each shape
+    shape_type: wp.array(dtype=int)  # [S] geometry.SHAPE_* (box, sphere, capsule, cylinder, mesh)
+    shape_rot: wp.array(dtype=wp.mat33)  # [S] link frame -> shape frame
+    shape_pos: wp.array(dtype=wp.vec3)  # [S] m
+    shape_size: wp.array(dtype=wp.vec3)  # [S] box half extents; sphere (r, 0, 0); capsule / cylinder (r, half length, 0)
+    shape_mesh: wp.array(dtype=wp.uint64)  # [S] wp.Mesh id of mesh shapes (0 otherwise), vertices in the shape frame
+    shape_bound_radius: wp.array(dtype=float)  # [S] m, sphere about the shape centre holding the shape
+    link_shape_start: wp.array(dtype=int)  # [L + 1] CSR offsets of each link's shapes
+    link_bound_centre: wp.array(dtype=wp.vec3)  # [L] m, link frame: centre of a sphere holding the link's shapes
+    link_bound_radius: wp.array(dtype=float)  # [L] m (-1 for links without shapes)
+    link_pair_mask: wp.array2d(dtype=int)  # [L, L] 1 where link a's points are checked against link b's shapes
+
+
+@wp.func
+def mesh_closest_point(mesh: wp.uint64, p: wp.vec3, max_dist: float) -> wp.vec4:
+    """Closest point on a shape mesh to p (xyz, shape frame) and the side of p (w: +1 outside, -1 inside,
+    0 when nothing lies within max_dist). Its custom adjoint is zero: the closest point is a constant."""
+    q = wp.mesh_query_point_sign_winding_number(mesh, p, max_dist)
+    if q.result:
+        c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+        return wp.vec4(c[0], c[1], c[2], q.sign)
+    return wp.vec4(0.0)
+
+
+@wp.func_grad(mesh_closest_point)
+def adj_mesh_closest_point(mesh: wp.uint64, p: wp.vec3, max_dist: float, adj_ret: wp.vec4):
+    # Stop the gradient: d = sign |p - c| with c fixed has the exact SDF gradient sign (p - c) / |p - c|.
+    pass
+
+
+@wp.func
+def hand_shape_distance(kind: int, size: wp.vec3, mesh: wp.uint64, p: wp.vec3, max_dist: float) -> float:
+    """Signed distance (m) of p (shape frame) to one hand shape; meshes use a constant closest point and give
+    max_dist when nothing lies within it."""
+    if kind == SHAPE_MESH:
+        c = mesh_closest_point(mesh, p, max_dist)
+        if c[3] == 0.0:
+            return max_dist
+        return c[3] * wp.length(p - wp.vec3(c[0], c[1], c[2]))
+    return shape_sdf(kind, size, mesh, p, max_dist)
+
+
+@wp.func
+def near_link(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, centre: wp.vec3, radius: float, margin: float) -> bool:
+    """Whether x lies within margin of a link's bounding sphere (radius < 0: the link has no shapes)."""
+    if radius < 0.0:
+        return False
+    return wp.length(x - (link_t + link_R * centre)) <= radius + margin
+
+
+@wp.func
+def posed_shape_barrier(
+    x: wp.vec3,
+    link_R: wp.mat33,
+    link_t: wp.vec3,
+    shape_R: wp.mat33,
+    shape_t: wp.vec3,
+    kind: int,
+    size: wp.vec3,
+    mesh: wp.uint64,
+    bound: float,
+    d_hat: float,
+) -> float:
+    """barrier(sdf) of a world point x against one shape of a posed link; 0 without an SDF query when the
+    shape's bound sphere is farther than d_hat."""
+    if wp.length(x - (link_t + link_R * shape_t)) > bound + d_hat:
+        return 0.0
+    p = wp.transpose(shape_R) * (wp.transpose(link_R) * (x - link_t) - shape_t)
+    # 2 * bound + d_hat reaches the surface from any point of the bound sphere, inside or out.
+    return barrier(hand_shape_distance(kind, size, mesh, p, 2.0 * bound + d_hat), d_hat)
+
+
+@wp.func
+def posed_shape_depth(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shape_R: wp.mat33, shape_t: wp.vec3,
+                      kind: int, size: wp.vec3, mesh: wp.uint64, bound: float) -> float:
+    """Depth (m, >= 0) of world point x inside one shape of a posed link (0 outside its bound sphere)."""
+    centre = link_t + link_R * shape_t
+    if wp.length(x - centre) < bound:
+        local = wp.transpose(link_R * shape_R) * (x - centre)
+        return wp.max(0.0, -hand_shape_distance(kind, size, mesh, local, bound))
+    return 0.0
+
+
+@wp.func
+def posed_shape_linear(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shape_R: wp.mat33, shape_t: wp.vec3,
+                       kind: int, size: wp.vec3, mesh: wp.uint64, bound: float, margin: float) -> float:
+    """relu(margin - sdf) (m) of world point x against one shape of a posed link (0 beyond its bound sphere)."""
+    if wp.length(x - (link_t + link_R * shape_t)) <= bound + margin:
+        p = wp.transpose(shape_R) * (wp.transpose(link_R) * (x - link_t) - shape_t)
+        d = hand_shape_distance(kind, size, mesh, p, 2.0 * bound + margin)
+        if d < margin:
+            return margin - d
+    return 0.0
+
+
+@wp.func
+def accumulate_hand_shapes(
+    x: wp.vec3,
+    b: int,
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    shapes: HandShapes,
+    pair_row: int,
+    mode: int,
+    reach: float,
+    weight: float,
+    # outputs
+    out: wp.array(dtype=float),
+):
+    """World point x against every shape of posed hand b: adds (SHAPES_BARRIER, SHAPES_LINEAR) or maxes
+    (SHAPES_DEPTH) into out[b] (module docstring). link_rot, link_pos [B, L]; reach is the barrier's d_hat, the
+    linear term's margin, or ignored for depths. pair_row >= 0 restricts the links to
+    shapes.link_pair_mask[pair_row, :] != 0
+    (self-collision of a point on link pair_row); -1 takes every link."""
+    row = wp.max(pair_row, 0)  # a valid row to read when every link is allowed
+    margin = wp.where(mode == SHAPES_DEPTH, 0.0, reach)
+    for link in range(shapes.link_bound_radius.shape[0]):
+        allowed = pair_row < 0 or shapes.link_pair_mask[row, link] != 0
+        if allowed and near_link(x, link_rot[b, link], link_pos[b, link], shapes.link_bound_centre[link],
+                                 shapes.link_bound_radius[link], margin):
+            for s in range(shapes.link_shape_start[link], shapes.link_shape_start[link + 1]):
+                if mode == SHAPES_BARRIER:
+                    e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
+                                            shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
+                                            shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach)
+                    if e > 0.0:
+                        wp.atomic_add(out, b, weight * e)
+                elif mode == SHAPES_DEPTH:
+                    depth = posed_shape_depth(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
+                                              shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
+                                              shapes.shape_mesh[s], shapes.shape_bound_radius[s])
+                    if depth > 0.0:
+                        wp.atomic_max(out, b, depth)
+                else:
+                    e = posed_shape_linear(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
+                                           shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
+                                           shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach)
+                    if e > 0.0:
+                        wp.atomic_add(out, b, weight * e)
+
+
+@wp.func_replay(accumulate_hand_shapes)
+def replay_accumulate_hand_shapes(
+    x: wp.vec3,
+    b: int,
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    shapes: HandShapes,
+    pair_row: int,
+    mode: int,
+    reach: float,
+    weight: float,
+    out: wp.array(dtype=float),
+):
+    # The backward pass replays a kernel's forward calls; the loop's only effect is the atomic update of out,
+    # which must not happen twice (the adjoint below recomputes what it needs itself).
+    pass

@@ -1,0 +1,23 @@
+"""Warp device names: one place that turns a user's device argument into the name every model stores."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .errors import OptionsError
+
+__all__ = ["resolve_device", "check_same_device"]
+
+
+def resolve_device(device=None) -> str:
+    """Warp device name; None -> Warp's default (the first CUDA device if there is one, else CPU)."""
+    try:
+        return str(wp.get_device(device))
+    except Exception as e:
+        raise OptionsError(f"unknown or unavailable Warp device {device!r} ({e}); use 'cpu' or 'cuda:N'") from e
+
+
+def check_same_device(hand, obj) -> None:
+    """Raise OptionsError unless the hand and the object live on one device."""
+    if hand.device != obj.device:
+        raise OptionsError(f"hand is on '{hand.device}' but object on '{obj.device}'; load both on one device")

@@ -1,0 +1,79 @@
+"""Options: the shared base of warpgrasp's frozen options dataclasses (PlanOptions, FitOptions, TrainOptions, ...).
+
+A subclass is a `@dataclass(frozen=True)` that inherits `Options` and validates its fields in `__post_init__`,
+with the `check_*` helpers below for the common rules, so every options class words its errors the same way:
+"<Class>.<field> must be ..., got <value>".
+
+    @dataclass(frozen=True)
+    class StepOptions(Options):
+        steps: int = 10
+        lr: float = 0.01
+
+        def __post_init__(self):
+            check_numbers(self)
+            check_positive(self, ["steps", "lr"])
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TypeVar
+
+from .errors import OptionsError
+
+__all__ = ["Options", "check_numbers", "check_positive", "check_nonnegative", "check_within"]
+
+T = TypeVar("T", bound="Options")
+
+
+class Options:
+    """Mixin of frozen options dataclasses: `to_dict()` and `replace(**changes)` that names unknown fields."""
+
+    __slots__ = ()
+
+    def to_dict(self) -> dict:
+        """Every field by name (nested options dataclasses become dicts too); JSON-ready for plain field types."""
+        return dataclasses.asdict(self)
+
+    def replace(self: T, **changes) -> T:
+        """A copy with `changes` applied (validated again); unknown field names raise OptionsError."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise OptionsError(f"unknown {type(self).__name__} fields {sorted(unknown)}")
+        return dataclasses.replace(self, **changes)
+
+
+def check_numbers(opts, skip=(), allow_bool: bool = True) -> None:
+    """Every field of `opts` except those in `skip` is an int or float and not NaN.
+
+    allow_bool=False also refuses True / False (bool is an int in Python) in every field checked.
+    """
+    cls = type(opts).__name__
+    for f in dataclasses.fields(opts):
+        if f.name in skip:
+            continue
+        v = getattr(opts, f.name)
+        if (not allow_bool and isinstance(v, bool)) or not isinstance(v, (int, float)) or v != v:
+            raise OptionsError(f"{cls}.{f.name} must be a number, got {v!r}")
+
+
+def check_positive(opts, names) -> None:
+    """Each named field is > 0."""
+    for name in names:
+        if getattr(opts, name) <= 0:
+            raise OptionsError(f"{type(opts).__name__}.{name} must be > 0, got {getattr(opts, name)}")
+
+
+def check_nonnegative(opts, names) -> None:
+    """Each named field is >= 0."""
+    for name in names:
+        if getattr(opts, name) < 0:
+            raise OptionsError(f"{type(opts).__name__}.{name} must be >= 0, got {getattr(opts, name)}")
+
+
+def check_within(opts, names, low: float = 0.0, high: float = 1.0) -> None:
+    """Each named field is within [low, high] (default: a fraction, [0, 1])."""
+    for name in names:
+        if not low <= getattr(opts, name) <= high:
+            raise OptionsError(f"{type(opts).__name__}.{name} must be within [{low:g}, {high:g}], "
+                               f"got {getattr(opts, name)}")
