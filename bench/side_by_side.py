@@ -52,7 +52,8 @@ def object_path(name: str) -> str:
 
 
 def run_once(checkout, args, out):
-    env = dict(os.environ, PYTHONPATH=checkout)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.abspath(checkout)] + [
+        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and os.path.abspath(p) != NOW]))
     res = subprocess.run([sys.executable, "-c", CHILD, args.device, args.hand, object_path(args.object),
                           str(args.batch), str(args.seed), out], cwd=checkout, env=env, capture_output=True,
                          text=True, check=True)

@@ -1,4 +1,5 @@
-"""Shake-test validator, physics relaxation and `warpgrasp validate` (CPU, MuJoCo C backend).
+"""Shake-test validator, physics relaxation and `warpgrasp validate` (CPU, MuJoCo C backend), default protocol
+("dexgraspbench") unless a test names another; tests/test_sim_protocols.py holds the protocol rules.
 
 Grasps are built by hand for the shipped parallel jaw (Panda gripper, hands/parallel_jaw/hand.urdf): fingers slide
 along the wrist's y axis, q = panda_finger_joint1 = half opening (m; the inner pad faces sit at y = +-q), closed at
@@ -18,7 +19,7 @@ import warpgrasp as wg
 from warpgrasp.errors import GraspFileError, OptionsError
 from warpgrasp.grasps import Grasps
 from warpgrasp.sim import SimOptions, ValidationReport, relax, validate
-from warpgrasp.sim.validate import object_collision_parts
+from warpgrasp.sim.scene import object_collision_parts
 
 TCP_Z = 0.1034
 HALF = 0.025  # cube half size
@@ -61,14 +62,19 @@ def test_jaw_grasp_holds_in_all_six_directions(report):
     assert HALF - 0.004 < report.settled_q[0, 0] <= HALF + 1e-4
 
 
-def test_jaw_far_from_box_fails(report):
+def test_jaw_far_from_box_fails(report, jaw, cube):
     assert not bool(report.success[1])
-    assert report.contact_count[1] == 0
-    # nothing holds the object: a 0.5 m/s^2 push for 0.5 s moves it 6.25 cm
-    assert np.max(report.drift[1]) == pytest.approx(0.0625, abs=0.003)
+    assert report.contact_count[1] == 0 and report.failure[1] == "no contact"
+    # the pushes themselves, run without early exit under the GenDexGrasp protocol: nothing holds the object,
+    # so a 0.5 m/s^2 push for 0.5 s moves it 6.25 cm
+    far = validate(jaw, cube, jaw_grasp(back=0.05)[None], device="cpu",
+                   options=SimOptions(protocol="gendexgrasp", early_exit=False))
+    assert far.protocol == "gendexgrasp" and not far.success[0]
+    assert np.max(far.drift[0]) == pytest.approx(0.0625, abs=0.003)
 
 
 def test_penetration_of_sunk_grasp(report):
+    # the deepest hand-object contact of MuJoCo at the grasp pose
     assert report.penetration_mm[0] < 0.5
     assert report.penetration_mm[1] == pytest.approx(0.0, abs=1e-6)
     assert report.penetration_mm[2] == pytest.approx(10.0, abs=1.5)
@@ -103,13 +109,15 @@ def test_report_json_has_required_keys(report, tmp_path):
     path = tmp_path / "sub" / "report.json"
     report.save_json(str(path))
     d = json.loads(path.read_text())
+    assert d["protocol"] == "dexgraspbench" and d["options"]["protocol"] == "dexgraspbench"
     for key in ("success_rate", "num_grasps", "num_success", "mean_penetration_mm", "max_penetration_mm",
                 "diversity_rad", "seconds", "grasps_per_second", "device", "grasps"):
         assert key in d, key
     assert len(d["grasps"]) == 3
     g0 = d["grasps"][0]
     assert g0["success"] is True and len(g0["drift"]) == 6 and len(g0["rotation"]) == 6
-    assert set(g0) >= {"settle_drift", "contact_count", "penetration_mm", "settled_q"}
+    assert set(g0) >= {"settle_drift", "contact_count", "penetration_mm", "settled_q", "failure"}
+    assert g0["failure"] == "" and d["grasps"][1]["failure"] == "no contact"
     assert not [f for f in os.listdir(path.parent) if f.endswith(".tmp.json")]  # atomic write left nothing
 
 
@@ -147,6 +155,7 @@ def test_cli_validate_end_to_end(jaw, tmp_path, capsys):
     assert "\n" not in line
     summary = json.loads(line)
     assert summary["num_grasps"] == 2 and summary["num_success"] == 1
+    assert summary["protocol"] == "dexgraspbench"
     d = json.loads(open(report_file).read())
     assert [g["success"] for g in d["grasps"]] == [True, False]
     # a grasp file of another hand: one line on stderr, exit status 2
@@ -161,21 +170,30 @@ def test_cli_validate_end_to_end(jaw, tmp_path, capsys):
     p = argparse.ArgumentParser()
     register(p.add_subparsers(dest="command"))
     args = p.parse_args(["validate", "--hand", "parallel_jaw", "--object", "cube", "--grasps", grasp_file,
-                         "--report", report_file])
+                         "--report", report_file, "--protocol", "gendexgrasp"])
     assert args.func(args) == 0
-    assert "1/2 grasps hold" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "1/2 grasps hold" in out and "gendexgrasp" in out
+    assert json.loads(open(report_file).read())["protocol"] == "gendexgrasp"
 
 
 @pytest.mark.skipif(not (os.environ.get("WARPGRASP_SLOW") or __import__("warp").get_cuda_device_count() > 0),
                     reason="mujoco_warp on the Warp CPU device compiles for minutes; set WARPGRASP_SLOW=1")
 def test_mujoco_warp_agrees_with_c(jaw, cube):
+    """The same verdict, failure and settled joints from MuJoCo C and mujoco_warp (Warp's CPU device without a
+    GPU) on held, empty, sunk, caging and loose grasps under the default protocol."""
     import warp as wp
 
     dev = "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
-    poses = np.stack([jaw_grasp(), jaw_grasp(back=0.05), jaw_grasp(q=HALF - 0.01)])
-    c = validate(jaw, cube, poses, device="cpu")
-    w = validate(jaw, cube, poses, device=dev, options=SimOptions(backend="mujoco_warp", worlds=12))
-    assert w.backend == "mujoco_warp"
+    poses = np.stack([jaw_grasp(), jaw_grasp(back=0.05), jaw_grasp(q=HALF - 0.015), jaw_grasp(q=HALF + 0.005),
+                      jaw_grasp(q=HALF - 0.002)])
+    opt = SimOptions(push_time=0.4)  # shorter windows keep the Warp CPU run short; both backends use them
+    c = validate(jaw, cube, poses, device="cpu", options=opt)
+    w = validate(jaw, cube, poses, device=dev, options=opt.replace(backend="mujoco_warp", worlds=30))
+    assert w.backend == "mujoco_warp" and c.backend == "mujoco_cpu"
     np.testing.assert_array_equal(c.success, w.success)
-    np.testing.assert_allclose(c.settled_q, w.settled_q, atol=5e-4)
+    assert list(c.failure) == list(w.failure)
+    np.testing.assert_allclose(c.penetration_mm, w.penetration_mm, atol=0.05)
+    ok = np.isfinite(c.settled_q[:, 0])
+    np.testing.assert_allclose(c.settled_q[ok], w.settled_q[ok], atol=5e-4)
     np.testing.assert_array_equal(c.contact_count > 0, w.contact_count > 0)

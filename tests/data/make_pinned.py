@@ -17,13 +17,15 @@ def panda_urdf():
     import importlib.util
 
     spec = importlib.util.find_spec("pybullet_data")
+    if spec is None:
+        return None  # the GPU machine has no pybullet: record() then skips the mesh hand
     return os.path.join(list(spec.submodule_search_locations)[0], "franka_panda", "panda.urdf")
 
 
-def scene_cloud():
+def scene_cloud(device="cpu"):
     """A can standing on a table beside a box: points, normals, labels (0 table, 1 can, 2 box)."""
-    can = wg.load_object("can", device="cpu")
-    box = wg.load_object("box", device="cpu")
+    can = wg.load_object("can", device=device)
+    box = wg.load_object("box", device=device)
     cp, cn = can.numpy_surface()
     bp, bn = box.numpy_surface()
     cz = cp[:, 2].min()
@@ -38,28 +40,36 @@ def scene_cloud():
     return pts, nrm, lab
 
 
-def record():
+# The pins predate issue 16: they are recorded and checked with its rule off (warpgrasp.options.LEGACY_CHECK: 5 mm
+# contacts, no finger count, no wrench or approach test) and without the squeeze refinement, so that they keep
+# pinning the search engine. The new rule and the refinement have their own tests (tests/test_validity.py).
+OLD = {"contact_distance": 0.005, "min_contact_fingers": 0, "min_wrench_resistance": 0.0,
+       "max_approach_penetration_mm": float("inf"), "squeeze_refine_steps": 0}
+
+
+def record(device="cpu"):
     out = {}
-    short = wg.PlanOptions(outer_steps=2, inner_steps=4)
+    short = wg.PlanOptions(outer_steps=2, inner_steps=4, **OLD)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        barrett = wg.load_hand("barrett", device="cpu")
-        shadow = wg.load_hand("shadow", device="cpu")
-        jaw = wg.load_hand("parallel_jaw", device="cpu")
-        panda = wg.load_hand(panda_urdf(), device="cpu")
-        can = wg.load_object("can", device="cpu")
-        sphere = wg.load_object("sphere", device="cpu")
-        box = wg.load_object("box", device="cpu")
+        barrett = wg.load_hand("barrett", device=device)
+        shadow = wg.load_hand("shadow", device=device)
+        jaw = wg.load_hand("parallel_jaw", device=device)
+        panda = wg.load_hand(panda_urdf(), device=device) if panda_urdf() else None
+        can = wg.load_object("can", device=device)
+        sphere = wg.load_object("sphere", device=device)
+        box = wg.load_object("box", device=device)
 
     g = wg.plan(barrett, can, 3, seed=7, options=short)
     out.update(barrett_pose=g.pose, barrett_energy=g.energy, barrett_valid=g.valid, barrett_pen=g.penetration_mm,
                barrett_contacts=g.contact_count)
     for t, v in g.terms.items():
         out[f"barrett_term_{t}"] = v
-    g = wg.plan(shadow, sphere, 2, seed=1, options=wg.PlanOptions(outer_steps=1, inner_steps=3))
+    g = wg.plan(shadow, sphere, 2, seed=1, options=wg.PlanOptions(outer_steps=1, inner_steps=3, **OLD))
     out.update(shadow_pose=g.pose, shadow_energy=g.energy)
-    g = wg.plan(panda, box, 2, seed=2, options=wg.PlanOptions(outer_steps=1, inner_steps=3))
-    out.update(panda_pose=g.pose, panda_energy=g.energy, panda_pen=g.penetration_mm)
+    if panda is not None:
+        g = wg.plan(panda, box, 2, seed=2, options=wg.PlanOptions(outer_steps=1, inner_steps=3, **OLD))
+        out.update(panda_pose=g.pose, panda_energy=g.energy, panda_pen=g.penetration_mm)
 
     coarse = out["barrett_pose"].copy()
     coarse[:, :3] += [0.01, -0.01, 0.005]
@@ -68,9 +78,9 @@ def record():
 
     from warpgrasp.scene import plan_in_scene
 
-    pts, nrm, lab = scene_cloud()
+    pts, nrm, lab = scene_cloud(device)
     s = plan_in_scene(jaw, pts, nrm, lab, target=1, num_grasps=3, seed=4,
-                      options=wg.PlanOptions(outer_steps=1, inner_steps=3))
+                      options=wg.PlanOptions(outer_steps=1, inner_steps=3, **OLD))
     out.update(scene_pose=s.pose, scene_energy=s.energy, scene_valid=s.valid)
 
     jg = wg.plan(jaw, box, 2, seed=0, options=short)
@@ -87,15 +97,18 @@ def record():
 
     total, terms = wg.evaluate_energy(barrett, can, out["barrett_pose"])
     out["eval_total"] = total
-    chk = wg.final_check(barrett, can, out["barrett_pose"])
+    chk = wg.final_check(barrett, can, out["barrett_pose"], wg.PlanOptions(**OLD))
     for k, v in chk.items():
         out[f"check_{k}"] = v
     return out
 
 
 if __name__ == "__main__":
-    data = record()
-    path = os.path.join(HERE, "pinned.npz")
+    import sys
+
+    device = sys.argv[1] if len(sys.argv) > 1 else "cpu"
+    data = record(device)
+    path = os.path.join(HERE, "pinned.npz") if len(sys.argv) < 3 else sys.argv[2]
     np.savez(path + ".tmp.npz", **data)
     os.replace(path + ".tmp.npz", path)
     print(f"wrote {path}: {len(data)} arrays")

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import json
 
+from .protocols import DEFAULT_PROTOCOL, PROTOCOLS, describe
+
 __all__ = ["register", "cmd_validate"]
 
 EXAMPLE = ("example: warpgrasp validate --hand parallel_jaw --object cube --grasps grasps.npz "
-           "--report report.json")
+           "--report report.json --protocol dexgraspbench")
 
 
 def cmd_validate(args) -> int:
@@ -22,7 +24,10 @@ def cmd_validate(args) -> int:
     hand = wg.load_hand(args.hand, device=device)
     obj = wg.load_object(args.object, device=device)
     grasps = Grasps.load(args.grasps, hand=hand)
-    opt = SimOptions() if args.backend is None else SimOptions(backend=args.backend)
+    kw = {"protocol": args.protocol}
+    if args.backend is not None:
+        kw["backend"] = args.backend
+    opt = SimOptions(**kw)
     report = validate(hand, obj, grasps, device=device, options=opt, progress=args.progress)
     report.save_json(args.report)
     if args.json:
@@ -44,6 +49,9 @@ def register(subparsers) -> None:
                                                    "default cpu")
     v.add_argument("--backend", default=None, choices=["auto", "mujoco_cpu", "mujoco_warp"],
                    help="simulator backend (default: from the device)")
+    v.add_argument("--protocol", default=DEFAULT_PROTOCOL, choices=sorted(PROTOCOLS),
+                   help="shake test: " + "; ".join(f"{n}: {describe(n)}" for n in sorted(PROTOCOLS))
+                   + f" (default {DEFAULT_PROTOCOL})")
     v.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     v.add_argument("--progress", action="store_true", help="show a progress bar")
     v.set_defaults(func=cmd_validate)

@@ -1,49 +1,73 @@
 """SimOptions: every parameter of the shake-test validator and the physics relaxation.
 
-Sources: "GenDexGrasp eval" = the simulation test of GenDexGrasp (Li et al., ICRA 2023): wrist fixed, gravity off,
-the object pushed along +-x, +-y, +-z one after another at 0.5 m/s^2, success when it moves less than 2 cm.
-"measured" = chosen and checked here on the shipped parallel_jaw / barrett hands with the MuJoCo C and mujoco_warp
-backends (the prototype study that preceded warpgrasp.sim).
+`protocol` picks a shake test (warpgrasp.sim.protocols, where each value is given with its source):
+"dexgraspbench" (default, BODex's MuJoCo benchmark) or "gendexgrasp" (GenDexGrasp's weaker test). Every field
+marked "protocol" below defaults to None and takes the protocol's value; a value given explicitly wins.
+`replace(protocol=...)` re-derives the protocol fields that are not also given.
+"measured" = chosen and checked here on the shipped hands with the MuJoCo C and mujoco_warp backends.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+import dataclasses
+from dataclasses import dataclass, fields
 
 from ..errors import OptionsError
+from ..option_base import Options, check_nonnegative, check_positive
+from .protocols import DEFAULT_PROTOCOL, PROTOCOL_FIELDS, PROTOCOLS
 
-__all__ = ["SimOptions", "BACKENDS", "COLLISIONS"]
+__all__ = ["SimOptions", "BACKENDS", "COLLISIONS", "PROTOCOLS"]
 
 BACKENDS = ("auto", "mujoco_cpu", "mujoco_warp")
 COLLISIONS = ("auto", "hull", "decomposition")
+SQUEEZE = ("pose", "step", "off")
+_STRINGS = ("protocol", "backend", "collision", "solver", "integrator", "cone", "squeeze", "drift_reference",
+            "pregrasp")
+_TUPLES = ("hand_solref", "hand_solimp")
 
 
 @dataclass(frozen=True)
-class SimOptions:
+class SimOptions(Options):
+    protocol: str = DEFAULT_PROTOCOL  # "dexgraspbench" | "gendexgrasp" (warpgrasp.sim.protocols)
     # --- backend -------------------------------------------------------------------------------------------------
     backend: str = "auto"  # "auto": MuJoCo C on CPU devices, mujoco_warp on CUDA. measured: C is fastest on CPU
-    worlds: int = 384  # mujoco_warp worlds per call (6 per grasp, one push direction each). measured: fills a GPU
+    worlds: int = 3072  # mujoco_warp worlds per launch (6 per grasp, one push direction each)
     threads: int = 0  # MuJoCo C: grasps simulated in this many threads (mj_step releases the GIL); 0 = CPU count
-    # --- time ------------------------------------------------------------------------------------------------------
-    dt: float = 0.002  # s, MuJoCo timestep. measured: stable for the shipped hands with implicitfast
-    settle_time: float = 0.3  # s of squeezing before the pushes. measured: contacts settle in 0.2-0.3 s
-    push_time: float = 0.5  # s each push lasts. GenDexGrasp eval (force applied over a short window)
-    # --- shake test ----------------------------------------------------------------------------------------------
-    push_accel: float = 0.5  # m/s^2; push force = push_accel * object mass. GenDexGrasp eval
-    max_drift: float = 0.02  # m; object displacement limit in every direction. GenDexGrasp eval (2 cm)
-    max_rotation: float = 0.5  # rad; object rotation limit in every direction. measured (catches pivoting grasps)
-    max_settle_drift: float = 0.02  # m; more motion while squeezing = the object was ejected (initial penetration); the
-    # same 2 cm as the push limit: multi-finger squeezes legitimately shift the object by ~1 cm (measured, Allegro)
-    # --- squeeze (closing target during the test) ----------------------------------------------------------------
-    squeeze_prismatic: float = 0.005  # m toward the closed pose for prismatic joints. measured
-    squeeze_revolute: float = 0.1  # rad toward the closed pose for revolute joints (~5 mm at a 5 cm lever). measured
-    preopen: float = 0.0  # start each joint this many squeeze steps away from closed (0 = at the grasp's q)
+    early_exit: bool = True  # stop a grasp at its first failure (the verdict is the same; skipped drifts are NaN)
+    # --- sequence (protocol) ---------------------------------------------------------------------------------------
+    dt: float | None = None  # s, MuJoCo timestep
+    approach_time: float | None = None  # s pregrasp -> grasp (0: start at the grasp)
+    approach_segments: int | None = None  # piecewise-constant targets per phase (approach and squeeze)
+    settle_time: float | None = None  # s grasp -> squeeze
+    squeeze: str | None = None  # "pose": Grasps.squeeze (else squeeze_fraction); "step": squeeze_* past q; "off"
+    pregrasp: str = "grasps"  # approach start: "grasps" = Grasps.pregrasp when present (DGB: the data's pregrasp);
+    # "open" = the grasp's wrist with the joints pregrasp_open_fraction toward open (no wrist travel)
+    push_time: float | None = None  # s each push lasts at most
+    push_accel: float | None = None  # m/s^2; push force = push_accel * object mass
+    object_mass: float | None = None  # kg of the simulated object (inertia scaled); 0 = ObjectModel.mass
+    check_interval: float = 0.02  # s between drift samples in a window (DGB samples every 0.2 s). measured
+    # --- verdict (protocol) ----------------------------------------------------------------------------------------
+    max_drift: float | None = None  # m; worst object displacement over a window, from drift_reference
+    max_rotation: float | None = None  # rad; worst object rotation over a window
+    drift_reference: str | None = None  # "start": pose before the hand moves; "settled": pose after squeezing
+    max_settle_drift: float | None = None  # m; object motion while squeezing (start -> settled)
+    max_start_penetration: float | None = None  # m; deeper hand-object contact at the grasp / start fails; 0 = off
+    min_contacts: int = 1  # hand-object contacts needed at the end of settling (every protocol)
+    # --- squeeze details -------------------------------------------------------------------------------------------
+    squeeze_fraction: float = 0.15  # "pose" without Grasps.squeeze: joints this far toward closed (PlanOptions')
+    pregrasp_open_fraction: float = 0.1  # no Grasps.pregrasp: grasp wrist, joints this far toward open (DGB's
+    # DexGraspNet conversion: pregrasp = 0.9 q at the grasp wrist)
+    squeeze_prismatic: float = 0.005  # "step": m toward the closed pose for prismatic joints. measured
+    squeeze_revolute: float = 0.1  # "step": rad toward closed for revolute joints (~5 mm at a 5 cm lever). measured
+    preopen: float = 0.0  # "step": start each joint this many squeeze steps away from closed (0 = at the grasp's q)
     # --- object ----------------------------------------------------------------------------------------------------
-    object_density: float | None = None  # kg/m^3; None = use ObjectModel.mass / inertia (load_object's density)
-    friction: float = 1.0  # sliding friction of hand and object (MuJoCo takes the max of a pair). measured
-    condim: int = 3  # MuJoCo contact dimensions on the object: 3 sliding, 4 +torsional, 6 +rolling. measured
-    mu_torsional: float = 0.005  # used when condim >= 4
+    object_density: float | None = None  # kg/m^3 (used when object_mass is 0); None = ObjectModel.mass / inertia
+    friction: float | None = None  # sliding friction of hand and object (MuJoCo takes the max of a pair)
+    condim: int | None = None  # MuJoCo contact dimensions: 3 sliding, 4 +torsional, 6 +rolling
+    mu_torsional: float | None = None  # used when condim >= 4
     mu_rolling: float = 0.0001  # used when condim == 6
+    hand_solref: tuple | None = None  # MuJoCo solref of the hand's geoms (timeconst s, damping ratio)
+    hand_solimp: tuple | None = None  # MuJoCo solimp of the hand's geoms (dmin, dmax, width m)
     collision: str = "auto"  # "auto": convex hull if the mesh is (nearly) convex, else convex decomposition; "hull";
     # "decomposition". MuJoCo collides meshes as their convex hull, so non-convex objects need parts
     convex_tolerance: float = 0.002  # m: a mesh whose surface lies within this of its hull collides as the hull
@@ -51,20 +75,24 @@ class SimOptions:
     decomposition_resolution: int = 100000  # V-HACD voxel resolution. measured (400k default: 4x slower)
     maxhullvert: int = -1  # vertices per collision hull, -1 = no limit. measured: Newton's 64 shrinks round objects
     # --- hand drives -----------------------------------------------------------------------------------------------
-    ke_prismatic: float = 2000.0  # N/m position gain of prismatic joints. measured
-    kd_prismatic: float = 20.0  # N s/m
-    ke_revolute: float = 10.0  # N m/rad position gain of revolute joints. measured
-    kd_revolute: float = 0.2  # N m s/rad
+    ke_prismatic: float | None = None  # N/m position gain of prismatic joints
+    kd_prismatic: float | None = None  # N s/m
+    ke_revolute: float | None = None  # N m/rad position gain of revolute joints
+    kd_revolute: float | None = None  # N m s/rad
+    ke_wrist: float = 20000.0  # N/m: the wrist's translation drive during the approach (a stiff mocap). measured
+    kd_wrist: float = 400.0  # N s/m
     armature: float = 1e-3  # joint armature (kg m^2 or kg), keeps light finger links stable. measured
     hand_density: float | None = None  # kg/m^3 for hand links; None = keep the URDF inertials
-    # --- MuJoCo solver -------------------------------------------------------------------------------------------
+    # --- MuJoCo solver ---------------------------------------------------------------------------------------------
     solver: str = "newton"  # MuJoCo constraint solver. measured: best per-step cost / accuracy
-    integrator: str = "implicitfast"  # measured: stable with stiff drives at dt = 2 ms
-    cone: str = "elliptic"  # friction cone. measured: pyramidal lets objects creep under push
-    impratio: float = 10.0  # friction-to-normal impedance ratio; stops slip under sustained push. measured
-    iterations: int = 50
-    ls_iterations: int = 20
-    multiccd: bool = True  # several contacts per convex pair (face-face patches resist pivoting). measured
+    integrator: str = "implicitfast"  # DGB; measured: stable with stiff drives
+    cone: str | None = None  # friction cone
+    impratio: float | None = None  # friction-to-normal impedance ratio
+    iterations: int | None = None
+    ls_iterations: int | None = None
+    tolerance: float | None = None
+    noslip_iterations: int | None = None  # MuJoCo's noslip solver passes (both backends)
+    multiccd: bool | None = None  # several contacts per convex pair
     contact_margin: float = 0.0  # m
     contact_distance: float = 1e-4  # m; a sim contact counts in contact_count when its distance is <= this
     # --- physics relaxation (warpgrasp.sim.relax) ----------------------------------------------------------------
@@ -73,62 +101,91 @@ class SimOptions:
     relax_object_mass_scale: float = 1e4  # object mass x this (the object stays put). measured
 
     def __post_init__(self):
+        if not isinstance(self.protocol, str) or self.protocol not in PROTOCOLS:
+            raise OptionsError(f"SimOptions.protocol must be one of {sorted(PROTOCOLS)}, got {self.protocol!r}")
+        for name, value in PROTOCOLS[self.protocol].items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name in ("backend", "collision", "solver", "integrator", "cone"):
+            if f.name in _STRINGS:
                 if not isinstance(v, str):
                     raise OptionsError(f"SimOptions.{f.name} must be a string, got {v!r}")
                 continue
+            if f.name in _TUPLES:
+                if not (isinstance(v, (tuple, list)) and all(isinstance(x, (int, float)) and x == x for x in v)):
+                    raise OptionsError(f"SimOptions.{f.name} must be a tuple of numbers, got {v!r}")
+                object.__setattr__(self, f.name, tuple(float(x) for x in v))
+                continue
             if v is None and f.name in ("object_density", "hand_density"):
                 continue
-            if isinstance(v, bool) and f.name != "multiccd":
+            if isinstance(v, bool) and f.name not in ("multiccd", "early_exit"):
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
             if not isinstance(v, (int, float)) or v != v:
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
-        if self.backend not in BACKENDS:
-            raise OptionsError(f"SimOptions.backend must be one of {BACKENDS}, got {self.backend!r}")
-        if self.collision not in COLLISIONS:
-            raise OptionsError(f"SimOptions.collision must be one of {COLLISIONS}, got {self.collision!r}")
-        if self.cone not in ("elliptic", "pyramidal"):
-            raise OptionsError(f"SimOptions.cone must be 'elliptic' or 'pyramidal', got {self.cone!r}")
+        choices = {"backend": BACKENDS, "collision": COLLISIONS, "squeeze": SQUEEZE, "cone": ("elliptic", "pyramidal"),
+                   "drift_reference": ("start", "settled"), "pregrasp": ("grasps", "open")}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise OptionsError(f"SimOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.condim not in (1, 3, 4, 6):
             raise OptionsError(f"SimOptions.condim must be 1, 3, 4 or 6, got {self.condim}")
-        positive = ["dt", "settle_time", "push_time", "max_drift", "max_rotation", "max_settle_drift", "worlds",
-                    "iterations", "ls_iterations", "relax_time", "relax_gain_scale", "relax_object_mass_scale",
-                    "decomposition_max_parts", "decomposition_resolution"]
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise OptionsError(f"SimOptions.{name} must be > 0, got {getattr(self, name)}")
-        nonneg = ["threads", "push_accel", "squeeze_prismatic", "squeeze_revolute", "preopen", "friction",
-                  "ke_prismatic", "kd_prismatic", "ke_revolute", "kd_revolute", "armature", "contact_margin",
-                  "contact_distance", "mu_torsional", "mu_rolling", "impratio"]
-        for name in nonneg:
-            if getattr(self, name) < 0:
-                raise OptionsError(f"SimOptions.{name} must be >= 0, got {getattr(self, name)}")
+        if len(self.hand_solref) != 2 or len(self.hand_solimp) != 3:
+            raise OptionsError("SimOptions.hand_solref needs 2 numbers and hand_solimp 3")
+        check_positive(self, ["dt", "settle_time", "push_time", "max_drift", "max_rotation", "max_settle_drift",
+                              "worlds", "iterations", "ls_iterations", "relax_time", "relax_gain_scale",
+                              "relax_object_mass_scale", "decomposition_max_parts", "decomposition_resolution",
+                              "approach_segments", "check_interval", "tolerance"])
+        check_nonnegative(self, ["threads", "push_accel", "squeeze_prismatic", "squeeze_revolute", "preopen",
+                                 "friction", "ke_prismatic", "kd_prismatic", "ke_revolute", "kd_revolute", "armature",
+                                 "contact_margin", "contact_distance", "mu_torsional", "mu_rolling", "impratio",
+                                 "approach_time", "object_mass", "max_start_penetration", "min_contacts",
+                                 "noslip_iterations", "ke_wrist", "kd_wrist", "squeeze_fraction",
+                                 "pregrasp_open_fraction"])
         for name in ("object_density", "hand_density"):
             v = getattr(self, name)
             if v is not None and v <= 0:
                 raise OptionsError(f"SimOptions.{name} must be > 0 or None, got {v}")
-        if self.dt > min(self.settle_time, self.push_time):
-            raise OptionsError(f"SimOptions.dt ({self.dt}) must not exceed settle_time and push_time")
+        if self.dt > min(self.settle_time, self.push_time, self.check_interval):
+            raise OptionsError(f"SimOptions.dt ({self.dt}) must not exceed settle_time, push_time and "
+                               "check_interval")
+
+    # -- steps ------------------------------------------------------------------------------------------------------
+    def _steps(self, seconds: float) -> int:
+        return max(1, int(round(seconds / self.dt)))
+
+    @property
+    def approach_steps(self) -> int:
+        """Steps of the pregrasp -> grasp phase (0 without an approach)."""
+        return 0 if self.approach_time <= 0 else self._steps(self.approach_time)
 
     @property
     def settle_steps(self) -> int:
-        return max(1, int(round(self.settle_time / self.dt)))
+        return self._steps(self.settle_time)
 
     @property
     def push_steps(self) -> int:
-        return max(1, int(round(self.push_time / self.dt)))
+        return self._steps(self.push_time)
+
+    @property
+    def check_steps(self) -> int:
+        """Steps between two drift samples in a push window."""
+        return min(self._steps(self.check_interval), self.push_steps)
 
     @property
     def relax_steps(self) -> int:
-        return max(1, int(round(self.relax_time / self.dt)))
+        return self._steps(self.relax_time)
 
-    def to_dict(self) -> dict:
-        return asdict(self)
+    @property
+    def sim_seconds_per_grasp(self) -> float:
+        """Simulated seconds of one grasp that holds (approach + squeeze + six full pushes)."""
+        return self.approach_steps * self.dt + self.settle_steps * self.dt + 6 * self.push_steps * self.dt
 
     def replace(self, **changes) -> "SimOptions":
+        """A copy with `changes`; a new `protocol` re-derives the protocol fields that `changes` does not set."""
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
             raise OptionsError(f"unknown SimOptions fields {sorted(unknown)}")
-        return replace(self, **changes)
+        if "protocol" in changes and changes["protocol"] != self.protocol:
+            changes = {**{n: None for n in PROTOCOL_FIELDS if n not in changes}, **changes}
+        return dataclasses.replace(self, **changes)

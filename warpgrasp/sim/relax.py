@@ -13,16 +13,18 @@ of the palm itself therefore stays (the final check reports it).
 
 from __future__ import annotations
 
-import os
-import threading
 import time
 
 import numpy as np
 
+from ..checks import final_check, is_valid
 from ..errors import OptionsError
 from ..grasps import Grasps
+from ..options import PlanOptions
+from ..search import evaluate_energy
 from .options import SimOptions
-from .validate import _pose_of, get_scene, resolve_backend
+from .scene import get_scene, grasp_poses, resolve_backend
+from .steppers import map_threads, thread_count, thread_data, warp_stepper
 
 __all__ = ["relax", "relax_joints"]
 
@@ -31,17 +33,15 @@ def _relax_cpu(scene, pose):
     import mujoco
 
     m, opt = scene.mj_model, scene.opt
-    qpos_all, ctrl_all, _, _ = scene.setup(pose, squeeze=False)
+    st = scene.setup(pose, squeeze_mode="off")
+    qpos_all, ctrl_all = st["qpos_grasp"], st["ctrl_grasp"]
     B = len(pose)
     q_out = np.full((B, len(scene.indep)), np.nan)
     moved = np.zeros(B)
     oq, ov = scene.obj_qadr, scene.obj_vadr
-    local = threading.local()
 
     def one(i):
-        d = getattr(local, "d", None)
-        if d is None:
-            d = local.d = mujoco.MjData(m)
+        d = thread_data(scene)
         mujoco.mj_resetData(m, d)
         d.qpos[:] = qpos_all[i]
         d.ctrl[:] = ctrl_all[i]
@@ -54,54 +54,24 @@ def _relax_cpu(scene, pose):
         q_out[i] = d.qpos[scene.hand_qadr]
         moved[i] = np.linalg.norm(d.qpos[oq:oq + 3] - qpos_all[i, oq:oq + 3])
 
-    threads = max(1, min(int(opt.threads or (os.cpu_count() or 1)), B))
-    if threads == 1:
-        for i in range(B):
-            one(i)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(threads) as ex:
-            list(ex.map(one, range(B)))
+    map_threads(one, B, thread_count(opt, B))
     return q_out, moved
 
 
-_hold_kernel = None
-
-
-def _hold_object_kernel():
-    """Warp kernel: put the object back at its pose and stop it, in every world."""
-    global _hold_kernel
-    if _hold_kernel is None:
-        import warp as wp
-
-        @wp.kernel(enable_backward=False)
-        def hold(qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float), fixed: wp.array2d(dtype=float),
-                 qadr: int, vadr: int):
-            w = wp.tid()
-            for k in range(7):
-                qpos[w, qadr + k] = fixed[w, k]
-            for k in range(6):
-                qvel[w, vadr + k] = 0.0
-
-        _hold_kernel = hold
-    return _hold_kernel
-
-
-def _relax_warp(scene, pose):
+def _relax_warp(scene, pose, worlds: int):
     import warp as wp
 
-    from .validate import _WarpStepper
+    from ..kernels.sim import hold_object
 
-    qpos_all, ctrl_all, _, _ = scene.setup(pose, squeeze=False)
-    B, W = len(pose), scene.worlds
+    st = scene.setup(pose, squeeze_mode="off")
+    qpos_all, ctrl_all = st["qpos_grasp"], st["ctrl_grasp"]
+    B, W = len(pose), worlds
     q_out = np.full((B, len(scene.indep)), np.nan)
     moved = np.zeros(B)
     oq = scene.obj_qadr
-    stepper = getattr(scene, "_stepper", None)
-    if stepper is None:
-        stepper = scene._stepper = _WarpStepper(scene)
+    stepper = warp_stepper(scene, W)
     d = stepper.d
+    fixed = wp.zeros((W, 7), dtype=float, device=scene.device)
     for start in range(0, B, W):
         idx = np.arange(start, min(B, start + W))
         g = np.concatenate([idx, np.full(W - len(idx), idx[0])])
@@ -110,11 +80,10 @@ def _relax_warp(scene, pose):
         d.qvel.zero_()
         d.ctrl.assign(ctrl_all[g].astype(np.float32))
         d.xfrc_applied.zero_()
-        fixed = wp.array(qpos_all[g][:, oq:oq + 7].astype(np.float32), dtype=float, device=scene.device)
-        hold = _hold_object_kernel()
+        fixed.assign(qpos_all[g][:, oq:oq + 7].astype(np.float32))
         for _ in range(scene.opt.relax_steps):  # the object is held in place (kinematic) after every step
-            stepper.steps(1)
-            wp.launch(hold, dim=W, inputs=[d.qpos, d.qvel, fixed, oq, scene.obj_vadr], device=scene.device)
+            stepper.steps(1, after=lambda: hold_object(d.qpos, d.qvel, fixed, oq, scene.obj_vadr,
+                                                       device=scene.device), key="hold")
         qe = d.qpos.numpy().astype(np.float64)
         q_out[idx] = qe[:len(idx)][:, scene.hand_qadr]
         moved[idx] = np.linalg.norm(qe[:len(idx), oq:oq + 3] - qpos_all[idx, oq:oq + 3], axis=1)
@@ -126,14 +95,16 @@ def relax_joints(hand, obj, pose, device=None, options: SimOptions | None = None
     opt = options or SimOptions()
     if not isinstance(opt, SimOptions):
         raise OptionsError(f"options must be a SimOptions, got {type(opt).__name__}")
-    pose = _pose_of(hand, pose)
+    pose = grasp_poses(hand, pose)
     B = len(pose)
     if B == 0:
         return pose.copy(), np.zeros(0)
     backend, dev = resolve_backend(opt, hand.device if device is None else device)
-    worlds = min(max(1, int(opt.worlds)), B) if backend == "mujoco_warp" else 1
-    scene = get_scene(hand, obj, opt, backend, dev, worlds, relax=True)
-    q, moved = (_relax_cpu if backend == "mujoco_cpu" else _relax_warp)(scene, pose)
+    scene = get_scene(hand, obj, opt, backend, dev, relax=True)
+    if backend == "mujoco_cpu":
+        q, moved = _relax_cpu(scene, pose)
+    else:
+        q, moved = _relax_warp(scene, pose, min(max(1, int(opt.worlds)), B))
     out = pose.copy()
     ok = np.all(np.isfinite(q), axis=1)
     lo = np.where(np.isfinite(hand.dof_lower), hand.dof_lower, -np.inf)
@@ -142,18 +113,22 @@ def relax_joints(hand, obj, pose, device=None, options: SimOptions | None = None
     return out, moved
 
 
-def relax(hand, obj, grasps, device=None, options: SimOptions | None = None) -> Grasps:
+def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
+          check_options: PlanOptions | None = None) -> Grasps:
     """Relax the grasps' joints in simulation (module docstring) and recompute their checks.
 
-    grasps: Grasps or a [B, 9 + dof] array. Returns a new Grasps with the settled joints, penetration_mm /
-    contact_count / self-penetration from planner.final_check, energies from planner.evaluate_energy, `valid` by the
-    planner's default thresholds, pregrasp / squeeze recomputed when the input had them, and metadata["relax"].
+    grasps: Grasps or a [B, 9 + dof] array. options: the simulation (SimOptions() if None). check_options: the
+    thresholds that judge the relaxed grasps (a PlanOptions, or any object with its threshold fields; PlanOptions()
+    if None) - pass the options the grasps were planned with. Returns a new Grasps with the settled joints,
+    penetration_mm / contact_count / valid / terms["self_penetration_mm", "opposition"] from
+    warpgrasp.checks.final_check and is_valid, energy and terms from warpgrasp.search.evaluate_energy (check_options'
+    weights), pregrasp / squeeze recomputed when the input had them (same
+    wrist; joints pregrasp_open_fraction toward open / squeeze_fraction toward closed of check_options, as the
+    planner makes them), and metadata["relax"].
     """
-    from .. import planner
-    from ..options import PlanOptions
-
     t0 = time.perf_counter()
-    src = grasps if isinstance(grasps, Grasps) else Grasps(hand.name, tuple(hand.dof_names), _pose_of(hand, grasps))
+    copt = check_options if check_options is not None else PlanOptions()
+    src = grasps if isinstance(grasps, Grasps) else Grasps(hand.name, tuple(hand.dof_names), grasp_poses(hand, grasps))
     before = src.penetration_mm
     pose, moved = relax_joints(hand, obj, src.pose, device, options)
     opt = options or SimOptions()
@@ -161,19 +136,20 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None) -> 
     if len(pose) == 0:
         meta["relax"] = {"seconds": time.perf_counter() - t0}
         return Grasps(src.hand_name or hand.name, tuple(hand.dof_names), pose, metadata=meta)
-    popt = PlanOptions()
-    chk = planner.final_check(hand, obj, pose, popt)
-    try:
-        energy, terms = planner.evaluate_energy(hand, obj, pose, popt)
-    except Exception:  # energies are a convenience here; the checks above are what relax promises
-        energy, terms = None, {}
-    terms = dict(terms)
-    terms["self_penetration_mm"] = chk["self_penetration_mm"]
-    valid = planner.is_valid(chk, popt)
-    pregrasp = planner.pregrasp_poses(hand, pose, popt) if src.pregrasp is not None else None
-    squeeze = planner.squeeze_poses(hand, pose, popt) if src.squeeze is not None else None
+    chk = final_check(hand, obj, pose, copt)
+    energy, terms = evaluate_energy(hand, obj, pose, copt)  # DiPGrasp energies with check_options' weights
+    terms.update(self_penetration_mm=chk["self_penetration_mm"], opposition=chk["opposition"])
+    valid = is_valid(chk, copt)
+    q = pose[:, 9:]
+    pregrasp = squeeze = None
+    if src.pregrasp is not None:  # the wrist did not move, so the planner's back-off stays as it was
+        pregrasp = np.array(src.pregrasp, dtype=np.float64)
+        pregrasp[:, 9:] = q + copt.pregrasp_open_fraction * (hand.open_q - q)
+    if src.squeeze is not None:
+        squeeze = pose.copy()
+        squeeze[:, 9:] = q + copt.squeeze_fraction * (hand.closed_q - q)
     if before is None:
-        before = planner.final_check(hand, obj, src.pose, popt)["penetration_mm"]
+        before = final_check(hand, obj, src.pose, copt)["penetration_mm"]
     meta["relax"] = {"seconds": time.perf_counter() - t0, "relax_time": opt.relax_time,
                      "penetration_mm_before": np.asarray(before, dtype=np.float64).tolist(),
                      "max_object_motion_m": float(np.max(moved)), "wrist": "fixed"}

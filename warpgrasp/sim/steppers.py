@@ -1,0 +1,122 @@
+"""Stepping the scene: MuJoCo C over worker threads, and mujoco_warp worlds with CUDA graphs.
+
+`map_threads(fn, n, threads)` runs fn(i) for i < n on MuJoCo C (mj_step releases the GIL), one MjData per thread
+(`thread_data(scene)`); `warp_stepper(scene, worlds)` is the scene's mujoco_warp stepper of that many worlds.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import warnings
+
+__all__ = ["WarpStepper", "warp_stepper", "map_threads", "thread_data", "thread_count"]
+
+_local = threading.local()
+
+
+def thread_count(opt, n: int) -> int:
+    """Threads for n grasps: SimOptions.threads, 0 = every CPU."""
+    return max(1, min(int(opt.threads or (os.cpu_count() or 1)), max(1, n)))
+
+
+def thread_data(scene):
+    """This thread's mujoco.MjData of the scene's model (made once per thread and model)."""
+    import mujoco
+
+    cache = getattr(_local, "data", None)
+    if cache is None:
+        cache = _local.data = {}
+    d = cache.get(id(scene.mj_model))
+    if d is None or d[0] is not scene.mj_model:
+        d = cache[id(scene.mj_model)] = (scene.mj_model, mujoco.MjData(scene.mj_model))
+    return d[1]
+
+
+def map_threads(fn, n: int, threads: int, bar=None) -> None:
+    """fn(i) for every i < n, on `threads` threads (in order on one)."""
+    if threads <= 1:
+        for i in range(n):
+            fn(i)
+            if bar is not None:
+                bar.update(1)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads) as ex:
+        for _ in ex.map(fn, range(n)):
+            if bar is not None:
+                bar.update(1)
+
+
+class WarpStepper:
+    """mujoco_warp data of `worlds` worlds for a scene's model; `steps(n)` advances all worlds n steps (on CUDA a
+    captured graph of `block` steps plus an optional per-block callback's launches, replayed).
+
+    m / d: mujoco_warp Model / Data; d.qpos [W, nq], d.ctrl [W, nu], d.xfrc_applied [W, nbody] are the inputs a
+    caller writes between calls."""
+
+    def __init__(self, scene, worlds: int):
+        import mujoco_warp as mjw
+        import warp as wp
+
+        self.scene, self.wp, self.mjw = scene, wp, mjw
+        self.worlds = int(worlds)
+        self.cuda = wp.get_device(scene.device).is_cuda
+        self.m = scene.mjw_model
+        mjm = scene.mj_model
+        ncon = max(64, 8 * scene.hand_shape_count * min(len(scene.parts), 4))
+        with wp.ScopedDevice(scene.device), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self.d = mjw.make_data(mjm, nworld=self.worlds, nconmax=ncon, njmax=6 * ncon)
+        self.graphs = {}
+
+    def _run(self, n: int, after):
+        for _ in range(n):
+            self.mjw.step(self.m, self.d)
+        if after is not None:
+            after()
+
+    def steps(self, n: int, after=None, key=None):
+        """n steps, then after() (its launches are captured with the steps on CUDA; key names that graph)."""
+        wp = self.wp
+        with wp.ScopedDevice(self.scene.device):
+            if not self.cuda or n <= 0:
+                self._run(n, after)
+                return
+            gkey = (n, key)
+            g = self.graphs.get(gkey)
+            if g is None:  # first call: run eagerly (this also loads every module), then capture for the next
+                self._run(n, after)
+                with wp.ScopedCapture() as cap:  # recorded, not executed
+                    self._run(n, after)
+                self.graphs[gkey] = cap.graph
+                return
+            wp.capture_launch(g)
+
+    def forward(self):
+        with self.wp.ScopedDevice(self.scene.device):
+            self.mjw.forward(self.m, self.d)
+
+    def reset(self):
+        with self.wp.ScopedDevice(self.scene.device):
+            self.mjw.reset_data(self.m, self.d)
+
+    def contacts(self):
+        """(world [n], geom [n, 2], dist [n]) of the active contacts, on the host."""
+        import numpy as np
+
+        n = int(self.d.nacon.numpy()[0])
+        n = min(n, self.d.contact.worldid.shape[0])
+        if n == 0:
+            return np.zeros(0, np.int64), np.zeros((0, 2), np.int64), np.zeros(0)
+        return (self.d.contact.worldid.numpy()[:n], self.d.contact.geom.numpy()[:n],
+                self.d.contact.dist.numpy()[:n])
+
+
+def warp_stepper(scene, worlds: int) -> WarpStepper:
+    """The scene's stepper of `worlds` worlds (made on first use, kept on the scene)."""
+    s = scene.steppers.get(int(worlds))
+    if s is None:
+        s = scene.steppers[int(worlds)] = WarpStepper(scene, worlds)
+    return s
