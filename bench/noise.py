@@ -62,6 +62,7 @@ def main(argv=None) -> int:
 
     wp.config.quiet = True
     import warpgrasp as wg
+    from warpgrasp.checks import is_valid
     from warpgrasp.scene.synthetic import resolve_mesh
     from warpgrasp.sim import SimOptions, validate
 
@@ -89,10 +90,7 @@ def main(argv=None) -> int:
                 if len(g) == 0:
                     continue
                 chk = wg.final_check(hand, true_obj, g.pose, opt)
-                mesh_valid = ((chk["penetration_mm"] <= opt.max_penetration_mm)
-                              & (chk["self_penetration_mm"] <= opt.max_self_penetration_mm)
-                              & (chk["contact_count"] >= opt.min_contact_links)
-                              & (chk["opposition"] >= opt.min_opposition))
+                mesh_valid = is_valid(chk, opt)  # the planner's rule, on the true mesh
                 rep = validate(hand, true_obj, g, options=SimOptions())
                 n += len(g)
                 n_valid += int(g.valid.sum())

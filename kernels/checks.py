@@ -70,16 +70,18 @@ def links_in_contact_kernel(
     # outputs
     contact_out: wp.array2d(dtype=int),
     normal_sum_out: wp.array2d(dtype=wp.vec3),
+    point_sum_out: wp.array2d(dtype=wp.vec3),
 ):
-    """contact_out[b, link] = 1 when a surface sample of that link lies within contact_distance of the object
-    (inside counts too); normal_sum_out[b, link] sums the object normals at those samples (their mean direction
-    is the link's contact normal). points [B, P]; outputs [B, L], zeroed."""
+    """contact_out[b, link] counts the link's surface samples within contact_distance of the object (inside counts
+    too); normal_sum_out[b, link] and point_sum_out[b, link] sum the object normals and closest object points at
+    those samples (their means are the link's contact normal and point). points [B, P]; outputs [B, L], zeroed."""
     b, i = wp.tid()
     hit = object_closest(mesh, sign_method, points[b, i], contact_distance)
     if hit.found != 0 and hit.distance < contact_distance:
         link = point_link[i]
-        contact_out[b, link] = 1
+        wp.atomic_add(contact_out, b, link, 1)
         wp.atomic_add(normal_sum_out, b, link, hit.normal)
+        wp.atomic_add(point_sum_out, b, link, hit.point)
 
 
 # ------------------------------------------------------------------------------------------------- launchers
@@ -99,8 +101,9 @@ def penetration_depths(hand, obj, link_rot, link_pos, check_points, object_point
                   inputs=[check_points, hand.check_link, link_rot, link_pos, hand.shapes], outputs=[self_depth_out])
 
 
-def links_in_contact(hand, obj, contact_distance, surface_points, contact_out, normal_sum_out):
-    """Per grasp and link [B, L]: whether a surface sample touches obj, and the sum of the object normals there."""
+def links_in_contact(hand, obj, contact_distance, surface_points, contact_out, normal_sum_out, point_sum_out):
+    """Per grasp and link [B, L]: how many surface samples touch obj, and the sums of the object normals and
+    closest object points there."""
     wp.launch(links_in_contact_kernel, dim=surface_points.shape, device=hand.device,
               inputs=[obj.mesh.id, obj.sign_method, contact_distance, surface_points, hand.surface_link],
-              outputs=[contact_out, normal_sum_out])
+              outputs=[contact_out, normal_sum_out, point_sum_out])

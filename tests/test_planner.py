@@ -7,10 +7,13 @@ import pytest
 
 import warpgrasp as wg
 from warpgrasp.errors import OptionsError
+from warpgrasp.options import LEGACY_CHECK
 
 from conftest import ycb_mesh
 
-FAST = wg.PlanOptions(outer_steps=12, inner_steps=10)
+# The final-check numbers are compared with a trimesh reference at 5 mm under the rule before issue 16
+# (warpgrasp.options.LEGACY_CHECK); the issue-16 rule has its own tests in tests/test_validity.py.
+FAST = wg.PlanOptions(outer_steps=12, inner_steps=10, **LEGACY_CHECK)
 
 
 def _load(hand, obj):

@@ -7,10 +7,13 @@ import pytest
 
 import warpgrasp as wg
 from warpgrasp.errors import ObjectError
+from warpgrasp.options import LEGACY_CHECK
 from warpgrasp.rotations import axis_angle_to_matrix, matrix_to_r6, r6_to_matrix
 from warpgrasp.scene import load_cloud, make_scene, plan_in_scene, refine
 
-FAST = wg.PlanOptions(outer_steps=12, inner_steps=10)
+# plan_in_scene keeps its own check (contacts within contact_distance, opposition); it has no squeeze refinement
+# yet, so its fingers are judged at the 5 mm of the rule before issue 16 (warpgrasp.options.LEGACY_CHECK).
+FAST = wg.PlanOptions(outer_steps=12, inner_steps=10, **LEGACY_CHECK)
 OBJECTS = ("can", "box", "cube")  # shipped primitives: no optional assets needed
 
 

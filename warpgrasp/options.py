@@ -7,9 +7,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .errors import OptionsError
-from .option_base import Options, check_numbers, check_positive, check_within
+from .option_base import Options, check_nonnegative, check_numbers, check_positive, check_within
 
-__all__ = ["PlanOptions"]
+__all__ = ["PlanOptions", "LEGACY_CHECK"]
+
+# The validity rule before issue 16 (warpgrasp 0.x up to commit 9e19c19): a link touches within 5 mm; no finger
+# count, no wrench test. PlanOptions(**LEGACY_CHECK) or options.replace(**LEGACY_CHECK) reproduces its `valid`.
+LEGACY_CHECK = {"contact_distance": 0.005, "min_contact_fingers": 0, "min_wrench_resistance": 0.0,
+                "max_approach_penetration_mm": float("inf")}
 
 
 @dataclass(frozen=True)
@@ -43,12 +48,35 @@ class PlanOptions(Options):
     # seeds
     seed_tilt_deg: float = 10.0  # random tilt of the approach axis away from the surface normal
     seed_retries: int = 4  # rounds of re-seeding colliding seeds farther out
-    # final check
-    contact_distance: float = 0.005  # m: a link touches the object within this distance
+    # final check. The rule (warpgrasp.checks.is_valid, issue 16) follows the strict shake test
+    # (warpgrasp.sim protocol "dexgraspbench" = DexGraspBench, DGB); LEGACY_CHECK gives back the rule before it.
+    contact_distance: float = 0.001  # m: a link touches the object within this (issue 16: <= 1 mm; was 5 mm)
     max_penetration_mm: float = 1.0  # valid grasps penetrate at most this much (hand <-> object)
     max_self_penetration_mm: float = 2.0
     min_contact_links: int = 2
     min_opposition: float = 0.3  # some two touching links push against each other: n_a . n_b <= -0.3
+    min_contact_fingers: int = 2  # distinct fingers touching (HandModel.link_finger; palm not counted), at most the
+    # hand's finger_count (issue 16: dexterous hands need >= 2 fingers; a parallel jaw's two count). 0 = off
+    min_wrench_resistance: float = 0.95  # valid needs the wrench test's score (checks.measure) >= this; 0 = off.
+    # The score is 1 - the unresisted share of the worst of the six pushes; 0.95 leaves the solver's tolerance
+    max_approach_penetration_mm: float = 2.0  # the straight approach from the pregrasp penetrates at most this
+    # (checks.choose_pregrasps); the shake test starts at the pregrasp and fails a start deeper than 10 mm. inf = off
+    friction: float = 0.6  # sliding friction of the contacts' cones. DGB eval.yaml miu_coef[0]
+    torsional_friction: float = 0.02  # m: torsional friction (moment per normal force). DGB eval.yaml miu_coef[1]
+    push_force: float = 1.0  # N along +-x, +-y, +-z at the centre of mass. DGB fc_mocap: 10 m/s^2 x obj_mass 0.1 kg
+    joint_stiffness: float = 5.0  # N m/rad: revolute drives' gain. DGB README changelog: hand kp 5
+    prismatic_stiffness: float = 2000.0  # N/m: prismatic drives' gain (warpgrasp.sim.protocols, dexgraspbench)
+    joint_slack: float = 0.05  # rad a revolute drive may yield beyond its squeeze target (2.5 mm at a 5 cm lever)
+    prismatic_slack: float = 0.0025  # m a prismatic drive may yield beyond its squeeze target
+    # joint torque available: stiffness x (|squeeze target - q| + slack), squeeze_fraction below
+    wrench_sweeps: int = 300  # coordinate-descent sweeps of the wrench test (kernels/wrench.py). measured: an LP
+    # agrees on 55/60 random contact sets at 300 (the rest: held only with large internal forces, scored low, never
+    # the other way); 0.6 s for 128 Shadow grasps on the 2-core CPU (0.3 s of it the contact queries)
+    # squeeze refinement (warpgrasp.squeeze, the planner's last step): each finger closes until it touches
+    squeeze_refine_steps: int = 8  # coarse fractions scanned toward the closed pose; 0 turns the refinement off
+    squeeze_refine_reach: float = 0.3  # the scan goes this fraction of the way to the closed pose
+    squeeze_refine_bisections: int = 4  # then bisection to the first touch (reach / steps / 2^4 of the way)
+    squeeze_refine_penetration_mm: float = 0.5  # a closed finger may not push the penetration above this
     # squeeze / pre-grasp outputs
     squeeze_fraction: float = 0.15  # squeeze target: joints this fraction of the way toward the closed pose
     pregrasp_backoff: float = 0.05  # m: pre-grasp wrist backed off along the approach axis
@@ -57,14 +85,31 @@ class PlanOptions(Options):
     cuda_graph: bool = True  # capture each optimiser step as a CUDA graph (off: eager launches, for profiling)
     memory_budget_mb: float = 1024.0  # planner working memory per chunk; larger batches run in chunks
     max_grasps: int = 1_000_000  # plan() refuses more (README, "Reliability"): 10^7 would take weeks on a CPU
+    threads: int = 0  # CPU worker threads for independent chunks (0: one per core); same result for any count.
+    # Issue 17 item 4: Warp's CPU launches use one thread; it releases the GIL inside a launch, so threads scale
+    # object field (issue 17 item 1; Lightning Grasp's precomputed contact fields): the search's matching and
+    # collision barrier read a signed-distance + normal grid (warpgrasp.object_field, cached on disk) instead of
+    # BVH queries; the final check always queries the full mesh
+    object_field: bool = False
+    field_spacing: float = 0.0015  # m, fine grid: distance error p99 0.26 mm on the 16k-face YCB soup can
+    # (bench/results/field-accuracy-cpu-*.json); 1.5 mm keeps the dense grid at ~10 MB for a 10 cm object
+    field_band: float = 0.025  # m the fine grid reaches past the bounding box (> collision_query_distance)
+    field_coarse_spacing: float = 0.005  # m, coarse grid out to match_max_distance (far pull only)
 
     def __post_init__(self):
         check_numbers(self)  # cuda_graph is a bool: bools pass as numbers here
         check_positive(self, ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint",
                               "fc_contacts", "match_max_distance", "collision_query_distance", "contact_distance",
-                              "barrier_object_points", "memory_budget_mb", "grad_clip", "max_grasps"])
-        check_within(self, ["fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction",
+                              "friction", "push_force", "joint_stiffness", "prismatic_stiffness", "wrench_sweeps",
+                              "barrier_object_points", "memory_budget_mb", "grad_clip", "max_grasps",
+                              "field_spacing", "field_band", "field_coarse_spacing"])
+        check_within(self, ["squeeze_refine_reach", "fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction",
                             "pregrasp_open_fraction"])
+        check_nonnegative(self, ["torsional_friction", "joint_slack", "prismatic_slack", "min_contact_fingers",
+                                 "min_wrench_resistance", "max_approach_penetration_mm", "squeeze_refine_steps", "squeeze_refine_bisections",
+                                 "squeeze_refine_penetration_mm"])
+        if self.threads < 0 or self.threads != int(self.threads):
+            raise OptionsError(f"PlanOptions.threads must be a whole number >= 0 (0: one per core), got {self.threads}")
         if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
             raise OptionsError("PlanOptions: beta1, beta2 must be in (0, 1) and lr_decay in (0, 1]")
 

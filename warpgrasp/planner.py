@@ -22,8 +22,9 @@ from .kinematics import check_pose
 from .object_model import SEARCH_MESH_FACES, search_object
 from .options import PlanOptions
 from .pregrasp import pregrasp_poses, squeeze_poses
-from .search import PLAN_TERMS, adam_groups, chunk_size, chunks, descend, evaluate_energy, memory_per_pose
+from .search import PLAN_TERMS, adam_groups, chunk_size, chunks, descend, evaluate_energy, memory_per_pose, search_field
 from .seeds import seed_poses
+from .squeeze import squeeze_refine
 from .types import HandModel, ObjectModel
 
 __all__ = ["plan", "optimize", "final_check", "evaluate_energy", "is_valid", "self_collision_mask", "memory_per_pose",
@@ -50,7 +51,7 @@ def optimize(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanO
     steps = opt.total_steps if steps is None else whole_number(steps, "steps")
     bar = _progress(progress, len(pose) * steps, "optimising")
     out = descend(hand, search_object(obj), pose, opt, steps, opt.inner_steps, PLAN_TERMS,
-                  progress=bar.update if bar else None, cuda_graph=opt.cuda_graph)
+                  progress=bar.update if bar else None, cuda_graph=opt.cuda_graph, field=_field(obj, opt))
     if bar:
         bar.close()
     return out
@@ -86,16 +87,23 @@ def _check_size(hand, opt, num_grasps: int) -> None:
                        "several calls (different seeds), or raise max_grasps if you mean it")
 
 
+def _field(obj, opt):
+    """The search's object field when options.object_field is on: built from the full mesh (not the decimated
+    search copy), so the field is as accurate as the final check's BVH allows."""
+    return search_field(obj, opt) if opt.object_field else None
+
+
 def _optimize_chunks(hand, obj, seeds, opt, progress):
     """optimize() chunk by chunk: (poses of the finished chunks, interrupted). Ctrl-C (KeyboardInterrupt) keeps
     the finished chunks, so a long plan() returns what it has; with none finished it propagates."""
     done = []
     try:
-        search_obj = search_object(obj)
+        search_obj, field = search_object(obj), _field(obj, opt)
         for a, b in chunks(len(seeds), chunk_size(hand, opt)):
             bar = _progress(progress, (b - a) * opt.total_steps, "optimising")
+            # descend splits each chunk again over opt.threads worker threads on CPU (same result)
             done.append(descend(hand, search_obj, seeds[a:b], opt, opt.total_steps, opt.inner_steps, PLAN_TERMS,
-                                progress=bar.update if bar else None, cuda_graph=opt.cuda_graph))
+                                progress=bar.update if bar else None, cuda_graph=opt.cuda_graph, field=field))
             if bar:
                 bar.close()
     except KeyboardInterrupt:
@@ -154,6 +162,7 @@ def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, devi
     rng = np.random.default_rng(seed)
     seeds = collision_free_seeds(hand, obj, num_grasps, rng, opt) if num_grasps else np.zeros((0, hand.pose_size))
     pose, interrupted = _optimize_chunks(hand, obj, seeds, opt, progress) if len(seeds) else (seeds, False)
+    pose = squeeze_refine(hand, obj, pose, opt)  # close each finger onto the object (warpgrasp.squeeze)
     grasps = assemble_grasps(hand, obj, pose, opt)
     grasps.metadata.update(plan_metadata(hand, obj, opt, seed, num_grasps, len(seeds), time.perf_counter() - t0))
     if interrupted:  # Ctrl-C during the search: the finished chunks only

@@ -19,11 +19,21 @@ obstacles (`SceneObstacles`) and contact-map targets (`ContactTarget`) are argum
 One step: FK on the tape -> correspondences (surface matches every `rematch_every` steps, the rest every step) ->
 terms on the tape -> backward -> Adam (per-group rates, clipping, decay, joint projection) -> r6 re-orthonormalised.
 On CUDA each step variant is captured once as a graph and replayed. `descend` and `evaluate` run any number of
-poses in chunks that fit `memory_budget_mb`.
+poses in chunks that fit `memory_budget_mb`; on a CPU device they split the poses into at least `threads` chunks
+(options.threads, 0: one per core; each of at least MIN_GRASPS_PER_THREAD poses) and run them in that many
+worker threads. Warp releases the GIL inside a CPU
+launch, and every grasp's arithmetic is independent of the others in its chunk, so the result is bit-identical
+to one thread (tests/test_plan_threads.py).
+
+Object fields: with `field` (warpgrasp.object_field, or options.object_field) the correspondences read a
+precomputed signed-distance + normal grid instead of BVH queries; the energies are unchanged.
 """
 
 from __future__ import annotations
 
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable
 
@@ -40,7 +50,7 @@ from .types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["Search", "Term", "TERMS", "register_term", "PLAN_TERMS", "SCENE_TERMS", "FIT_TERMS", "ContactTarget",
            "SceneObstacles", "descend", "evaluate", "evaluate_energy", "memory_per_pose", "chunk_size", "chunks",
-           "adam_groups"]
+           "adam_groups", "worker_threads", "search_field"]
 
 @dataclass(frozen=True)
 class Term:
@@ -205,11 +215,14 @@ class Search:
     requires_grad, used in place (zero-copy torch tensors). options: PlanOptions, or FitOptions for FIT_TERMS
     (any object with the weight fields of the terms plus lr_translation, lr_rotation, lr_joint, beta1, beta2,
     adam_eps, grad_clip, lr_decay). obstacles: SceneObstacles for SCENE_TERMS; target: ContactTarget for
-    contact_error. obj is searched as given (callers pass `search_object(obj)` for large meshes).
+    contact_error. obj is searched as given (callers pass `search_object(obj)` for large meshes). field: an
+    ObjectFieldData of the object (warpgrasp.object_field) read by the object correspondences instead of obj's
+    BVH (None: the BVH; `descend` passes search_field(obj, options) when options.object_field is on).
     """
 
     def __init__(self, hand: HandModel, obj: ObjectModel, pose, options, terms=PLAN_TERMS,
-                 obstacles: SceneObstacles | None = None, target: ContactTarget | None = None, cuda_graph: bool = True):
+                 obstacles: SceneObstacles | None = None, target: ContactTarget | None = None, cuda_graph: bool = True,
+                 field=None):
         check_same_device(hand, obj)
         unknown = [t for t in terms if t not in TERMS]
         if unknown:
@@ -264,6 +277,8 @@ class Search:
             cloud = obstacles.cloud
             self.obs_c, self.obs_cn, self.obs_d = z((B, Q), wp.vec3), z((B, Q), wp.vec3), z((B, Q))
             self.obs_points = cloud.surface_points[: min(cloud.surface_count, 2 * options.barrier_object_points)]
+        self.field = field
+        self._field = None if field is None else field.struct
         self.cuda_graph = bool(cuda_graph) and wp.get_device(d).is_cuda
         self.graphs = {}
 
@@ -278,13 +293,15 @@ class Search:
         h, o, opt = self.hand, self.obj, self.options
         if rematch and "surface" in self.reads:
             matching.match_surface(o, float(opt.match_max_distance), opt.fc_nearest_fraction, h.surface_inner,
-                                   self.surf, self.match_y, self.match_n, self.match_d, self.contacts)
+                                   self.surf, self.match_y, self.match_n, self.match_d, self.contacts, self._field)
         if "collision" in self.reads:
             # the collision barrier needs distances below d_hat only; deeper points are still found within this
             reach = float(max(opt.collision_query_distance, 2.0 * h.spec.object_threshold))
-            matching.match_near(o, reach, h.spec.object_threshold, self.col, self.col_c, self.col_cn, self.col_d)
+            matching.match_near(o, reach, h.spec.object_threshold, self.col, self.col_c, self.col_cn, self.col_d,
+                                self._field)
         if "collision_full" in self.reads:
-            matching.match_all(o, float(max(0.2, 2.0 * o.extent)), self.col, self.col_c, self.col_cn, self.col_d)
+            matching.match_all(o, float(max(0.2, 2.0 * o.extent)), self.col, self.col_c, self.col_cn, self.col_d,
+                               self._field)
         if "contact_map" in self.reads:
             t = self.target
             cmap_kernels.contact_argmin(self.surf, t.points, t.normals, GAMMA, self.cmap_index)
@@ -330,17 +347,19 @@ class Search:
         if key not in self.graphs:
             self.graphs[key] = None
             self._step_body(key)
-        elif self.graphs[key] is None:
-            with wp.ScopedCapture(device=self.device) as cap:
-                self._step_body(key)
-            self.graphs[key] = cap.graph
         else:
+            if self.graphs[key] is None:  # a capture records the step without running it: launch it below
+                with wp.ScopedCapture(device=self.device) as cap:
+                    self._step_body(key)
+                self.graphs[key] = cap.graph
             wp.capture_launch(self.graphs[key])
 
-    def run(self, steps: int, rematch_every: int = 1, progress=None):
+    def run(self, steps: int, rematch_every: int = 1, progress=None, stop: threading.Event | None = None):
         """`steps` optimiser steps, surface correspondences re-matched every `rematch_every` steps (paper: 10).
-        progress: callable(n) told of each finished step."""
+        progress: callable(n) told of each finished step; stop: an event that ends the run early when set."""
         for k in range(steps):
+            if stop is not None and stop.is_set():
+                return
             self.step(rematch=(k % rematch_every == 0))
             if progress is not None:
                 progress(1)
@@ -405,32 +424,139 @@ def chunks(total: int, per_chunk: int, multiple: int = 1):
         yield start, min(total, start + per_chunk)
 
 
+def search_field(obj: ObjectModel, options):
+    """The object field the search reads for obj under options (object_field's grid sizes from the options)."""
+    from .object_field import object_field
+
+    return object_field(obj, spacing=float(options.field_spacing), band=float(options.field_band),
+                        coarse_spacing=float(options.field_coarse_spacing), reach=float(options.match_max_distance))
+
+
+def worker_threads(device, options, threads: int | None = None) -> int:
+    """Worker threads for chunks on `device`: 1 on CUDA (one stream does the work), else `threads`, else
+    options.threads (0 or missing: one per core, os.cpu_count())."""
+    if wp.get_device(device).is_cuda:
+        return 1
+    n = getattr(options, "threads", 0) if threads is None else threads
+    return max(1, int(n) if n else (os.cpu_count() or 1))
+
+
+_tape_lock = threading.Lock()
+
+
+def _thread_local_tape():
+    """Make Warp's active tape per thread, once per process.
+
+    wp.Tape records into one process-wide slot (warp's runtime.tape), so two threads recording at once would
+    write into each other's tapes (or raise). This replaces the slot by a property backed by threading.local:
+    the thread that had a tape keeps it, every other thread starts with none. Nothing else changes, so
+    single-threaded code behaves exactly as before.
+    """
+    import warp._src.context as context
+
+    wp.init()
+    runtime_type = type(context.runtime)
+    with _tape_lock:
+        if isinstance(runtime_type.__dict__.get("tape"), property):
+            return
+        local = threading.local()
+        local.tape = context.runtime.__dict__.pop("tape", None)
+
+        def get(self):
+            return getattr(local, "tape", None)
+
+        def put(self, value):
+            local.tape = value
+
+        runtime_type.tape = property(get, put)
+
+
+def _load_kernels(device, terms):
+    """Load (compiling if needed) the kernel modules a search of `terms` launches, before the workers start:
+    Warp does not lock a module's first load, so two threads must not race to it."""
+    from .kernels import kinematics as kinematics_kernels
+
+    modules = [kinematics_kernels, matching, energies, optim]
+    if set(terms) & set(SCENE_TERMS):
+        modules.append(scene_kernels)
+    if set(terms) & {"contact_error", "penetration"}:
+        modules.append(cmap_kernels)
+    for module in modules:
+        wp.load_module(module, device=device)
+
+
+def _in_threads(fn, ranges, threads: int, device, terms):
+    """[fn(a, b, stop) for (a, b) in ranges], in `threads` worker threads when there are several ranges.
+    Ctrl-C (KeyboardInterrupt in the waiting thread) sets the stop event that fn's searches check each step,
+    waits for the workers and re-raises."""
+    stop = threading.Event()
+    if threads <= 1 or len(ranges) <= 1:
+        return [fn(a, b, stop) for a, b in ranges]
+    _thread_local_tape()
+    _load_kernels(device, terms)
+    with ThreadPoolExecutor(max_workers=min(threads, len(ranges)), thread_name_prefix="warpgrasp-search") as pool:
+        futures = [pool.submit(fn, a, b, stop) for a, b in ranges]
+        try:
+            return [f.result() for f in futures]
+        except BaseException:
+            stop.set()
+            raise
+
+
+# A worker thread gets at least this many grasps: below it the GIL-held Python side of each launch, not the
+# kernel, is the cost, and a second thread only waits for the first (Barrett, 2-core CPU: 32 grasps a thread
+# gain 1.2x, 128 gain 1.2-1.9x; bench/results/plan-barrett-issue17-cpu-2026-12-16.json).
+MIN_GRASPS_PER_THREAD = 16
+
+
+def _ranges(hand, options, terms, total: int, threads: int):
+    """Chunks of a run: within the memory budget (chunk_size) and, on several threads, at least
+    min(threads, total // MIN_GRASPS_PER_THREAD) of them, as even as the budget allows."""
+    per = chunk_size(hand, options, terms)
+    split = min(threads, total // MIN_GRASPS_PER_THREAD)
+    if split > 1:
+        per = min(per, -(-total // split))
+    return list(chunks(total, per))
+
+
 def descend(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options, steps: int, rematch_every: int = 1,
             terms=PLAN_TERMS, obstacles: SceneObstacles | None = None, progress=None,
-            cuda_graph: bool = True) -> np.ndarray:
+            cuda_graph: bool = True, field=None, threads: int | None = None) -> np.ndarray:
     """Optimised poses [B, D] (float32 values as float64) after `steps` steps from pose [B, D], in chunks.
-    progress: callable(n) told of n grasp-steps done."""
+    progress: callable(n) told of n grasp-steps done (from the worker threads). field: Search's. threads:
+    worker threads on CPU (default options.threads; see worker_threads); the result does not depend on it."""
     out = np.empty_like(np.asarray(pose, dtype=np.float64))
-    for a, b in chunks(len(pose), chunk_size(hand, options, terms)):
-        search = Search(hand, obj, pose[a:b], options, terms, obstacles=obstacles, cuda_graph=cuda_graph)
-        search.run(steps, rematch_every, (lambda n, m=b - a: progress(n * m)) if progress else None)
+    n_threads = worker_threads(hand.device, options, threads)
+    if field is None and getattr(options, "object_field", False):
+        field = search_field(obj, options)  # once, before the workers start
+
+    def one(a, b, stop):
+        search = Search(hand, obj, pose[a:b], options, terms, obstacles=obstacles, cuda_graph=cuda_graph, field=field)
+        search.run(steps, rematch_every, (lambda n, m=b - a: progress(n * m)) if progress else None, stop)
+        if stop.is_set():
+            return
         out[a:b] = search.pose.numpy()
+
+    _in_threads(one, _ranges(hand, options, terms, len(pose), n_threads), n_threads, hand.device, terms)
     return out
 
 
 def evaluate(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options, terms=PLAN_TERMS,
-             obstacles: SceneObstacles | None = None):
-    """(weighted total [B], unweighted terms {name: [B]}) at the given poses, in chunks, on obj as given."""
+             obstacles: SceneObstacles | None = None, threads: int | None = None):
+    """(weighted total [B], unweighted terms {name: [B]}) at the given poses, in chunks, on obj's BVH (never
+    a field: these are the reported energies). threads: as descend's."""
     weights = {t: float(getattr(options, TERMS[t].weight)) for t in terms}
-    totals, values = [], {t: [] for t in terms}
-    for a, b in chunks(len(pose), chunk_size(hand, options, terms)):
-        vals = Search(hand, obj, pose[a:b], options, terms, obstacles=obstacles).term_values()
-        totals.append(sum(weights[t] * vals[t] for t in terms))
-        for t in terms:
-            values[t].append(vals[t])
-    if not totals:
+    n_threads = worker_threads(hand.device, options, threads)
+    ranges = _ranges(hand, options, terms, len(pose), n_threads)
+    if not ranges:
         return np.zeros(0), {t: np.zeros(0) for t in terms}
-    return np.concatenate(totals), {t: np.concatenate(v) for t, v in values.items()}
+
+    def one(a, b, stop):
+        return Search(hand, obj, pose[a:b], options, terms, obstacles=obstacles).term_values()
+
+    parts = _in_threads(one, ranges, n_threads, hand.device, terms)
+    totals = [sum(weights[t] * vals[t] for t in terms) for vals in parts]
+    return np.concatenate(totals), {t: np.concatenate([vals[t] for vals in parts]) for t in terms}
 
 
 def evaluate_energy(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options=None):

@@ -28,7 +28,7 @@ import warnings
 import numpy as np
 import warp as wp
 
-from ..checks import empty_grasps, final_check
+from ..checks import empty_grasps, final_check, is_valid
 from ..devices import check_same_device
 from ..errors import ObjectError, OptionsError
 from ..grasps import Grasps
@@ -214,13 +214,11 @@ def scene_check(hand: HandModel, obj: ObjectModel, scene: SceneObstacles, pose, 
 
 
 def _scene_valid(chk, opt, clearance):
-    return ((chk["penetration_mm"] <= opt.max_penetration_mm)
+    """checks.is_valid on the target plus the scene's own limits: obstacles, table, clearance."""
+    return (is_valid(chk, opt)
             & (chk["obstacle_penetration_mm"] <= opt.max_penetration_mm)
             & (chk["table_penetration_mm"] <= opt.max_penetration_mm)
-            & (chk["obstacle_distance_mm"] >= 1e3 * clearance)
-            & (chk["self_penetration_mm"] <= opt.max_self_penetration_mm)
-            & (chk["contact_count"] >= opt.min_contact_links)
-            & (chk["opposition"] >= opt.min_opposition))
+            & (chk["obstacle_distance_mm"] >= 1e3 * clearance))
 
 
 # ----------------------------------------------------------------------------------------------------- seeds
