@@ -197,3 +197,49 @@ def test_mujoco_warp_agrees_with_c(jaw, cube):
     ok = np.isfinite(c.settled_q[:, 0])
     np.testing.assert_allclose(c.settled_q[ok], w.settled_q[ok], atol=5e-4)
     np.testing.assert_array_equal(c.contact_count > 0, w.contact_count > 0)
+
+
+def test_warp_stepper_buffers_outlive_calls():
+    """Arrays an `after` callback writes come from the stepper (a captured CUDA graph keeps their addresses): the
+    same array on every call, and the graphs recorded again when one must be remade."""
+    import warp as wp
+
+    from warpgrasp.sim.steppers import WarpStepper
+
+    s = object.__new__(WarpStepper)  # no model needed for the buffers
+    s.wp, s.scene, s.graphs, s.buffers = wp, type("S", (), {"device": "cpu"})(), {(1, "track"): "graph"}, {}
+    a = s.buffer("drift", 12)
+    assert s.buffer("drift", 12) is a and s.buffer("drift", (12,)) is a and s.graphs
+    assert s.buffer("ref", (12, 7)).shape == (12, 7) and s.graphs  # a new name keeps the graphs
+    b = s.buffer("drift", 18)
+    assert b is not a and b.shape == (18,) and not s.graphs  # remade: the old graphs would write the old array
+
+
+@pytest.mark.skipif(not (os.environ.get("WARPGRASP_SLOW") or __import__("warp").get_cuda_device_count() > 0),
+                    reason="mujoco_warp on the Warp CPU device compiles for minutes; set WARPGRASP_SLOW=1")
+def test_mujoco_warp_second_call_replays_the_same_arrays(jaw, cube, monkeypatch):
+    """A second validate() on the cached scene replays the graphs the first call captured; on CUDA those hold the
+    first call's array addresses. Emulated on the CPU device (the first call's `after` replayed for each key): the
+    second call must still track the object (it read zero drift, so every push held, before the stepper owned the
+    tracking arrays)."""
+    import warp as wp
+
+    from warpgrasp.sim import steppers
+
+    dev = "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
+    steps = steppers.WarpStepper.steps
+
+    def replay(self, n, after=None, key=None):  # what a captured graph does: the first recording, again
+        first = self.__dict__.setdefault("_recorded", {}).setdefault((n, key), after)
+        return steps(self, n, first if not self.cuda else after, key)
+
+    monkeypatch.setattr(steppers.WarpStepper, "steps", replay)
+    poses = np.stack([jaw_grasp(), jaw_grasp(q=HALF - 0.002)])
+    opt = SimOptions(push_time=0.1, backend="mujoco_warp", worlds=12)
+    w1 = validate(jaw, cube, poses, device=dev, options=opt)
+    w2 = validate(jaw, cube, poses, device=dev, options=opt)
+    ok = np.isfinite(w1.drift)
+    assert ok.any() and np.all(w1.drift[ok] > 0)
+    np.testing.assert_allclose(w2.drift[ok], w1.drift[ok], rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(w2.rotation[ok], w1.rotation[ok], rtol=1e-4, atol=1e-6)
+    assert list(w2.failure) == list(w1.failure)

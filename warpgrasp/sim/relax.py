@@ -59,8 +59,6 @@ def _relax_cpu(scene, pose):
 
 
 def _relax_warp(scene, pose, worlds: int):
-    import warp as wp
-
     from ..kernels.sim import hold_object
 
     st = scene.setup(pose, squeeze_mode="off")
@@ -71,7 +69,7 @@ def _relax_warp(scene, pose, worlds: int):
     oq = scene.obj_qadr
     stepper = warp_stepper(scene, W)
     d = stepper.d
-    fixed = wp.zeros((W, 7), dtype=float, device=scene.device)
+    fixed = stepper.buffer("hold_fixed", (W, 7))  # the stepper's: the "hold" graph of an earlier call writes it
     for start in range(0, B, W):
         idx = np.arange(start, min(B, start + W))
         g = np.concatenate([idx, np.full(W - len(idx), idx[0])])

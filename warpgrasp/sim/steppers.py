@@ -54,7 +54,9 @@ class WarpStepper:
     captured graph of `block` steps plus an optional per-block callback's launches, replayed).
 
     m / d: mujoco_warp Model / Data; d.qpos [W, nq], d.ctrl [W, nu], d.xfrc_applied [W, nbody] are the inputs a
-    caller writes between calls."""
+    caller writes between calls. A captured graph keeps the addresses its launches were recorded with, so every
+    array an `after` callback touches must live as long as the stepper: take it from `buffer(name, shape)`, never
+    a fresh array per validate / relax call (the graph, replayed by a later call, would write the old one)."""
 
     def __init__(self, scene, worlds: int):
         import mujoco_warp as mjw
@@ -70,6 +72,20 @@ class WarpStepper:
             warnings.simplefilter("ignore")
             self.d = mjw.make_data(mjm, nworld=self.worlds, nconmax=ncon, njmax=6 * ncon)
         self.graphs = {}
+        self.buffers = {}
+
+    def buffer(self, name: str, shape, dtype=float):
+        """A device array of the stepper, made once per name (the same array on every call: graphs hold it)."""
+        wp = self.wp
+        shape = tuple(int(n) for n in (shape if isinstance(shape, (tuple, list)) else (shape,)))
+        old = self.buffers.get(name)
+        if old is not None and old[0] == (shape, dtype):
+            return old[1]
+        if old is not None:  # graphs recorded with the old array would write it: record them again
+            self.graphs.clear()
+        a = wp.zeros(shape, dtype=dtype, device=self.scene.device)
+        self.buffers[name] = ((shape, dtype), a)
+        return a
 
     def _run(self, n: int, after):
         for _ in range(n):

@@ -295,9 +295,9 @@ def _run_warp(scene, st, worlds: int, bar=None):
     phases = _phases(scene, st)
     n_push, n_check = opt.push_steps, opt.check_steps
     dev = scene.device
-    ref = wp.zeros((W, 7), dtype=float, device=dev)
-    drift = wp.zeros(W, dtype=float, device=dev)
-    rot = wp.zeros(W, dtype=float, device=dev)
+    # the stepper's arrays, not fresh ones: the "track" graph captured by an earlier call writes these addresses
+    ref, drift, rot = (stepper.buffer("track_ref", (W, 7)), stepper.buffer("track_drift", W),
+                       stepper.buffer("track_rot", W))
     f32 = np.float32
 
     def per_world_contacts(qpos):
