@@ -19,7 +19,7 @@ import warnings
 
 import numpy as np
 
-from common import machine, markdown, save, timeit
+from common import machine, markdown, object_path, save, timeit
 
 TORCH_CPU_THREADS = 1  # Warp's CPU backend runs a launch on one thread: compare like with like
 COLUMNS = ["hand", "dof", "batch", "warp_ms", "warp_norematch_ms", "torch_ms", "torch_over_warp",
@@ -137,7 +137,6 @@ def run(device, hands, batches, object_name="005_tomato_soup_can", repeat=3, tor
         torch_repeat=None):
     """Rows of COLUMNS (and more) for every hand x batch. torch_repeat: timed torch calls (default repeat)."""
     import warpgrasp as wg
-    from plan import object_path
 
     try:
         import torch  # noqa: F401

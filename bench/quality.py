@@ -22,8 +22,7 @@ import warnings
 
 import numpy as np
 
-from common import machine, markdown, save
-from plan import object_path
+from common import machine, markdown, object_path, save
 
 # Never used while tuning the validity rule or the search (tuning used 005_tomato_soup_can, 013_apple, 003_cracker_box,
 # 025_mug); the tests use 005_tomato_soup_can.

@@ -25,7 +25,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-from common import machine, markdown, timeit  # noqa: E402
+from common import machine, markdown, object_path, timeit  # noqa: E402
 
 SECTIONS = ("plan", "validate", "contact_map", "fk", "energy", "queries", "scaling")
 YCB_CAN = "005_tomato_soup_can"
@@ -63,7 +63,6 @@ def _quiet():
 
 def _load(hand_name, obj, device):
     import warpgrasp as wg
-    from plan import object_path
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

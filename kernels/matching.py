@@ -7,7 +7,31 @@ hand -> object barrier), so these kernels are launched with record_tape=False an
 import warp as wp
 
 from .field import ObjectField, field_closest
-from .geometry import object_closest
+from .geometry import SurfaceHit, object_closest
+
+
+@wp.func
+def store_match(
+    hit: SurfaceHit,
+    x: wp.vec3,
+    max_dist: float,
+    b: int,
+    i: int,
+    # outputs
+    closest_out: wp.array2d(dtype=wp.vec3),
+    normal_out: wp.array2d(dtype=wp.vec3),
+    dist_out: wp.array2d(dtype=float),
+):
+    """Write one correspondence: the hit, or for no hit y = x, n^y = 0 (unmatched: the energies skip it) and
+    d = max_dist. Every matching kernel (BVH or field) ends here."""
+    if hit.found != 0:
+        closest_out[b, i] = hit.point
+        normal_out[b, i] = hit.normal
+        dist_out[b, i] = hit.distance
+    else:
+        closest_out[b, i] = x
+        normal_out[b, i] = wp.vec3(0.0)
+        dist_out[b, i] = max_dist
 
 
 @wp.kernel(enable_backward=False)
@@ -29,15 +53,7 @@ def match_points_kernel(
     """
     b, i = wp.tid()
     x = points[b, i]
-    hit = object_closest(mesh, sign_method, x, max_dist)
-    if hit.found != 0:
-        closest_out[b, i] = hit.point
-        normal_out[b, i] = hit.normal
-        dist_out[b, i] = hit.distance
-    else:
-        closest_out[b, i] = x
-        normal_out[b, i] = wp.vec3(0.0)
-        dist_out[b, i] = max_dist
+    store_match(object_closest(mesh, sign_method, x, max_dist), x, max_dist, b, i, closest_out, normal_out, dist_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -141,15 +157,11 @@ def match_near_points_kernel(
     back unmatched (zero normal). Launch dim (B, Q)."""
     b, i = wp.tid()
     x = points[b, i]
-    closest_out[b, i] = x
-    normal_out[b, i] = wp.vec3(0.0)
-    dist_out[b, i] = max_dist
+    hit = SurfaceHit()
+    hit.found = 0  # unmatched unless queried and hit
     if not outside_box(x, box_lo, box_hi, margin):
         hit = object_closest(mesh, sign_method, x, max_dist)
-        if hit.found != 0:
-            closest_out[b, i] = hit.point
-            normal_out[b, i] = hit.normal
-            dist_out[b, i] = hit.distance
+    store_match(hit, x, max_dist, b, i, closest_out, normal_out, dist_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -166,15 +178,7 @@ def match_points_field_kernel(
     same convention for unmatched points. Launch dim (B, P)."""
     b, i = wp.tid()
     x = points[b, i]
-    hit = field_closest(field, x, max_dist)
-    if hit.found != 0:
-        closest_out[b, i] = hit.point
-        normal_out[b, i] = hit.normal
-        dist_out[b, i] = hit.distance
-    else:
-        closest_out[b, i] = x
-        normal_out[b, i] = wp.vec3(0.0)
-        dist_out[b, i] = max_dist
+    store_match(field_closest(field, x, max_dist), x, max_dist, b, i, closest_out, normal_out, dist_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -193,15 +197,11 @@ def match_near_points_field_kernel(
     """match_near_points_kernel read from an object field. Launch dim (B, Q)."""
     b, i = wp.tid()
     x = points[b, i]
-    closest_out[b, i] = x
-    normal_out[b, i] = wp.vec3(0.0)
-    dist_out[b, i] = max_dist
+    hit = SurfaceHit()
+    hit.found = 0  # unmatched unless queried and hit
     if not outside_box(x, box_lo, box_hi, margin):
         hit = field_closest(field, x, max_dist)
-        if hit.found != 0:
-            closest_out[b, i] = hit.point
-            normal_out[b, i] = hit.normal
-            dist_out[b, i] = hit.distance
+    store_match(hit, x, max_dist, b, i, closest_out, normal_out, dist_out)
 
 
 # ------------------------------------------------------------------------------------------------- launchers

@@ -72,6 +72,24 @@ def write_urdf(path, links, joints, extra=""):
     return str(path)
 
 
+@pytest.fixture(scope="module")
+def jaw():
+    """The shipped parallel jaw on the CPU."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import warpgrasp as wg
+
+        return wg.load_hand("parallel_jaw", device="cpu")
+
+
+@pytest.fixture(scope="module")
+def cube():
+    """The shipped cube on the CPU."""
+    import warpgrasp as wg
+
+    return wg.load_object("cube", device="cpu")
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)

@@ -19,11 +19,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.fixture(scope="module")
-def jaw():
-    return wg.load_hand("parallel_jaw", device="cpu")
-
-
-@pytest.fixture(scope="module")
 def box():
     return wg.load_object("box", device="cpu")
 

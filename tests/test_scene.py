@@ -23,13 +23,6 @@ def scene():
 
 
 @pytest.fixture(scope="module")
-def jaw():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return wg.load_hand("parallel_jaw", device="cpu")
-
-
-@pytest.fixture(scope="module")
 def scene_grasps(scene, jaw):
     return plan_in_scene(jaw, scene.points, scene.normals, scene.labels, target=1, num_grasps=32, seed=0,
                          options=FAST, viewpoint=scene.camera_position)

@@ -8,7 +8,6 @@ along the wrist's y axis, q = half opening (m), closed at 0; with the identity r
 
 import json
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -26,18 +25,6 @@ HALF = 0.025  # cube half size
 
 def jaw_grasp(q=HALF, back=0.0, z=0.0):
     return np.array([0.0, 0.0, -TCP_Z - back + z, 1, 0, 0, 0, 1, 0, q])
-
-
-@pytest.fixture(scope="module")
-def jaw():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return wg.load_hand("parallel_jaw", device="cpu")
-
-
-@pytest.fixture(scope="module")
-def cube():
-    return wg.load_object("cube", device="cpu")
 
 
 # ------------------------------------------------------------------------------------------------ protocols as data

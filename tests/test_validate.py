@@ -10,7 +10,6 @@ rotation and the wrist at (0, 0, -0.1034) the pads are centred on the 5 cm cube 
 import argparse
 import json
 import os
-import warnings
 
 import numpy as np
 import pytest
@@ -28,18 +27,6 @@ HALF = 0.025  # cube half size
 def jaw_grasp(q=HALF, back=0.0):
     """Jaw centred on the cube, fingers across the +-y faces at half opening q; `back` m along -approach."""
     return np.array([0.0, 0.0, -TCP_Z - back, 1, 0, 0, 0, 1, 0, q])
-
-
-@pytest.fixture(scope="module")
-def jaw():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return wg.load_hand("parallel_jaw", device="cpu")
-
-
-@pytest.fixture(scope="module")
-def cube():
-    return wg.load_object("cube", device="cpu")
 
 
 @pytest.fixture(scope="module")

@@ -50,7 +50,7 @@ from .types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["Search", "Term", "TERMS", "register_term", "PLAN_TERMS", "SCENE_TERMS", "FIT_TERMS", "ContactTarget",
            "SceneObstacles", "descend", "evaluate", "evaluate_energy", "memory_per_pose", "chunk_size", "chunks",
-           "adam_groups", "worker_threads", "search_field"]
+           "adam_groups", "worker_threads", "search_field", "term_weights"]
 
 @dataclass(frozen=True)
 class Term:
@@ -183,6 +183,11 @@ for _term in (
 ):
     register_term(_term)
 
+def term_weights(options, terms) -> dict:
+    """{term: its weight in options} (the registry names the options field of each term)."""
+    return {t: float(getattr(options, TERMS[t].weight)) for t in terms}
+
+
 PLAN_TERMS = ("point_plane", "normal", "force_closure", "collision_hand", "collision_object", "joint_limit",
               "self_collision")
 SCENE_TERMS = ("collision_scene", "object_scene", "table")
@@ -230,7 +235,7 @@ class Search:
         d = self.device = hand.device
         self.hand, self.obj, self.options, self.terms = hand, obj, options, tuple(terms)
         self.obstacles, self.target = obstacles, target
-        self.weights = {t: float(getattr(options, TERMS[t].weight)) for t in self.terms}
+        self.weights = term_weights(options, self.terms)
         reads = {r for t in self.terms for r in TERMS[t].reads}
         if "obstacles" in reads and obstacles is None:
             raise ValueError("scene terms need obstacles=SceneObstacles(...)")
@@ -545,7 +550,7 @@ def evaluate(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options, terms
              obstacles: SceneObstacles | None = None, threads: int | None = None):
     """(weighted total [B], unweighted terms {name: [B]}) at the given poses, in chunks, on obj's BVH (never
     a field: these are the reported energies). threads: as descend's."""
-    weights = {t: float(getattr(options, TERMS[t].weight)) for t in terms}
+    weights = term_weights(options, terms)
     n_threads = worker_threads(hand.device, options, threads)
     ranges = _ranges(hand, options, terms, len(pose), n_threads)
     if not ranges:

@@ -34,7 +34,7 @@ from ..object_model import search_object
 from ..options import PlanOptions
 from ..pregrasp import pregrasp_poses, squeeze_poses
 from ..rotations import axis_angle_to_matrix, matrix_to_r6, rotation_between
-from ..search import FIT_TERMS, ContactTarget, Search, chunk_size, chunks
+from ..search import FIT_TERMS, ContactTarget, Search, chunk_size, chunks, term_weights
 from ..seeds import palm_in_root
 from ..types import HandModel, ObjectModel
 from .options import FitOptions
@@ -71,10 +71,6 @@ def random_starts(hand: HandModel, obj: ObjectModel, count: int, rng: np.random.
         hi_q = np.where(np.isfinite(hand.dof_upper), hand.dof_upper, np.pi)
         q = lo_q + opt.joint_init_scale * rng.uniform(0, 1, size=(count, hand.dof)) * (hi_q - lo_q)
     return np.concatenate([t_root, matrix_to_r6(R_root), q], axis=1)
-
-
-FIT_WEIGHTS = {"contact_error": "weight_contact", "penetration": "weight_penetration",
-               "joint_limit": "weight_joint_limit", "self_collision": "weight_self_collision"}
 
 
 def _fit_chunks(hand, obj, pts, nrm, target, pose0, S, steps, opt, progress):
@@ -146,7 +142,7 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
         if len(pose0) != K * S:
             raise OptionsError(f"start_poses has {len(pose0)} rows; need K x num_starts = {K} x {S}")
     pose, terms, cmap = _fit_chunks(hand, search_object(obj), pts, nrm, target, pose0, S, steps, opt, progress)
-    w = {t: float(getattr(opt, name)) for t, name in FIT_WEIGHTS.items()}
+    w = term_weights(opt, FIT_TERMS)
     total = sum(w[t] * terms[t] for t in FIT_TERMS if w[t] > 0)
     terms["contact_mae"] = np.mean(np.abs(cmap - np.repeat(target, S, axis=0)), axis=1)
     target_index = np.repeat(np.arange(K), S)

@@ -35,7 +35,7 @@ import numpy as np
 from ..errors import OptionsError
 from ..grasps import Grasps
 from ..io import atomic_write
-from .drift import WorstDrift, quat_angle
+from .drift import WorstDrift
 from .options import SimOptions
 from .scene import clear_cache, get_scene, grasp_poses, object_collision_parts, resolve_backend
 from .steppers import map_threads, thread_count, thread_data, warp_stepper
