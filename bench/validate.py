@@ -82,6 +82,9 @@ def main(argv=None) -> int:
     p.add_argument("--protocols", nargs="+", default=["dexgraspbench", "gendexgrasp"])
     p.add_argument("--worlds", type=int, default=None, help="mujoco_warp worlds per launch (default SimOptions')")
     p.add_argument("--threads", type=int, default=0, help="MuJoCo C threads (0 = every core)")
+    p.add_argument("--population", choices=["valid", "planned"], default="valid",
+                   help="valid: planned-valid grasps (default); planned: every planned grasp (for backend agreement "
+                        "over a mix of holding and failing grasps)")
     p.add_argument("--agreement", action="store_true", help="on CUDA: also run MuJoCo C on the same grasps")
     p.add_argument("--levers", action="store_true", help="CPU: agreement and time of cheaper settings")
     p.add_argument("--seed", type=int, default=0)
@@ -107,9 +110,13 @@ def main(argv=None) -> int:
         for obj_name in args.objects:
             obj = wg.load_object(object_path(obj_name), device=device)
             t = time.perf_counter()
-            g = planned_valid(hand, obj, args.grasps, args.seed)
+            if args.population == "valid":
+                g = planned_valid(hand, obj, args.grasps, args.seed)
+            else:
+                g = wg.plan(hand, obj, args.grasps, seed=args.seed)
             plan_s = time.perf_counter() - t
-            print(f"{hand_name} / {obj.name}: {len(g)} planned-valid grasps in {plan_s:.1f} s", file=sys.stderr)
+            print(f"{hand_name} / {obj.name}: {len(g)} planned-{args.population} grasps in {plan_s:.1f} s",
+                  file=sys.stderr)
             for protocol in args.protocols:
                 kw = dict(protocol=protocol, threads=args.threads)
                 if args.worlds:
@@ -164,7 +171,7 @@ def main(argv=None) -> int:
         print(markdown(levers, ["hand", "object", "protocol", "lever", "agree_with_full", "success", "speedup"]))
     payload = {"benchmark": "validate", "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": info,
                "args": vars(args), "rows": rows, "agreement": agreement, "levers": levers,
-               "note": "planned-valid grasps; each row is the second of two identical calls (warm-up at the "
+               "note": f"planned-{args.population} grasps; each row is the second of two identical calls (warm-up at the "
                        "timed size); success = the protocol's verdict"}
     path = save(args.out or "validate", device, payload)
     print(f"wrote {path}", file=sys.stderr)

@@ -18,6 +18,7 @@ Singularities: d = sqrt(|h - o|^2 + CONTACT_DIST_EPS) and sqrt(D + CONTACT_SQRT_
 finite when a hand point sits exactly on o (d = 0); C(d = 0) = 0.999 instead of 1.
 """
 
+import numpy as np
 import warp as wp
 
 from .hand_shapes import SHAPES_LINEAR, HandShapes, accumulate_hand_shapes
@@ -55,9 +56,9 @@ def contact_argmin_kernel(
     # outputs
     index_out: wp.array2d(dtype=int),
 ):
-    """Arg-min hand point of D(o) for every (grasp, object point). Launch dim (B, N); hand_points [B, P] (object
-    frame); object_points, object_normals [N]; index_out [B, N] indices into P. Off the tape (constants).
-    Needs gamma >= 0 (the prune D >= d)."""
+    """Arg-min hand point of D(o) for every (grasp, object point), brute force over P. Launch dim (B, N);
+    hand_points [B, P] (object frame); object_points, object_normals [N]; index_out [B, N] indices into P. Off
+    the tape (constants). Needs gamma >= 0 (the prune D >= d). The reference of contact_argmin_grouped_kernel."""
     b, i = wp.tid()
     o = object_points[i]
     n = object_normals[i]
@@ -74,6 +75,128 @@ def contact_argmin_kernel(
                 best = dd
                 best_sq = dd * dd
                 arg = k
+    index_out[b, i] = arg
+
+
+# Slack of the group prune: a group is skipped only when its bound exceeds the best D by this relative amount, far
+# above float32 rounding, so no point that could be the (first-index) minimum is ever skipped.
+GROUP_PRUNE_SLACK = wp.constant(1.0e-4)
+GROUP_RADIUS_SLACK = wp.constant(1.0e-6)  # m added to every group radius
+
+
+@wp.kernel(enable_backward=False)
+def group_spheres_kernel(
+    hand_points: wp.array2d(dtype=wp.vec3),
+    group_start: wp.array(dtype=int),
+    # outputs
+    sphere_out: wp.array2d(dtype=wp.vec4),
+):
+    """Bounding sphere (centroid, radius + GROUP_RADIUS_SLACK) of each group of consecutive hand points. Launch dim
+    (B, G); hand_points [B, P]; group_start [G + 1] (group g = points group_start[g] .. group_start[g + 1] - 1);
+    sphere_out [B, G] vec4(centre m, radius m)."""
+    b, g = wp.tid()
+    a = group_start[g]
+    e = group_start[g + 1]
+    c = wp.vec3(0.0)
+    for k in range(a, e):
+        c += hand_points[b, k]
+    c = c / float(wp.max(e - a, 1))
+    r = float(0.0)
+    for k in range(a, e):
+        r = wp.max(r, wp.length(hand_points[b, k] - c))
+    sphere_out[b, g] = wp.vec4(c[0], c[1], c[2], r + GROUP_RADIUS_SLACK)
+
+
+@wp.func
+def group_lower_bound(sphere: wp.vec4, o: wp.vec3, n: wp.vec3, gamma: float, best: float) -> float:
+    """A lower bound of D(o) over every hand point inside sphere (centre, radius): with v = centre - o,
+    dmin = |v| - r, dmax = |v| + r and t_max = <v, n> + r >= <h - o, n>,
+        cos <= t_max / dmin when 0 <= t_max < dmin,   cos <= t_max / dmax when t_max < 0,
+    so D >= dmin exp(gamma (1 - t_max / dmin)) or dmin exp(gamma (1 - t_max / dmax)) (dmin when t_max >= dmin).
+    Returns dmin alone when that already exceeds best (no exp needed)."""
+    c = wp.vec3(sphere[0], sphere[1], sphere[2])
+    r = sphere[3]
+    v = c - o
+    dc = wp.length(v)
+    dmin = dc - r
+    if dmin <= 0.0:
+        return 0.0
+    t = wp.dot(v, n) + r
+    if t >= dmin or dmin > best:
+        return dmin
+    if t >= 0.0:
+        return dmin * wp.exp(gamma * (1.0 - t / dmin))
+    return dmin * wp.exp(gamma * (1.0 - t / (dc + r)))
+
+
+@wp.kernel(enable_backward=False)
+def contact_argmin_grouped_kernel(
+    hand_points: wp.array2d(dtype=wp.vec3),
+    group_start: wp.array(dtype=int),
+    spheres: wp.array2d(dtype=wp.vec4),
+    object_points: wp.array(dtype=wp.vec3),
+    object_normals: wp.array(dtype=wp.vec3),
+    gamma: float,
+    warm: int,
+    # outputs
+    index_out: wp.array2d(dtype=int),
+):
+    """contact_argmin_kernel with the hand points in groups (a link's samples): the same index (the first one of
+    the minimum of D(o)) without visiting most points. It starts from one point's D as the best: with warm != 0
+    the index already in index_out (the previous step's arg-min, which the hand has barely moved from), else a
+    point of the group with the lowest bound. Then every group whose bound (group_lower_bound) can beat the best
+    is searched, points no nearer than the best skipped, ties to the lower index; the result does not depend on
+    the start. Launch dim (B, N); hand_points [B, P]; group_start [G + 1]; spheres [B, G] (group_spheres_kernel
+    at these hand points); object_points, object_normals [N]; index_out [B, N] (read when warm, written). Off
+    the tape. Needs gamma >= 0."""
+    b, i = wp.tid()
+    o = object_points[i]
+    n = object_normals[i]
+    G = spheres.shape[1]
+    P = hand_points.shape[1]
+    arg = int(0)
+    if warm != 0:
+        arg = wp.clamp(index_out[b, i], 0, P - 1)
+    else:
+        lowest = float(1.0e30)
+        for g in range(G):
+            lb = group_lower_bound(spheres[b, g], o, n, gamma, lowest)
+            if lb < lowest:
+                lowest = lb
+                arg = group_start[g]
+    best = aligned_distance(hand_points[b, arg], o, n, gamma)
+    behind = wp.exp(2.0 * gamma)  # D^2 >= e^(2 gamma) d^2 for a point behind o (cos <= 0)
+    ahead = (1.0 + gamma) * (1.0 + gamma)
+    for g in range(G):
+        sphere = spheres[b, g]
+        v = wp.vec3(sphere[0], sphere[1], sphere[2]) - o
+        bound = best * (1.0 + GROUP_PRUNE_SLACK) + GROUP_RADIUS_SLACK
+        reach = bound + sphere[3]
+        if wp.dot(v, v) > reach * reach:  # the whole group is farther than the best D (D >= d)
+            continue
+        if group_lower_bound(sphere, o, n, gamma, best) * (1.0 - GROUP_PRUNE_SLACK) > best:
+            continue
+        for k in range(group_start[g], group_start[g + 1]):
+            h = hand_points[b, k]
+            w = h - o
+            d_sq = wp.dot(w, w)
+            if d_sq > bound * bound:  # D >= d
+                continue
+            # cheap bounds before the exp: cos <= 0 gives D >= e^gamma d; else exp(x) >= 1 + x gives
+            # D >= (1 + gamma) d - gamma t with t = <h - o, n> > 0
+            t = wp.dot(w, n)
+            if t <= 0.0:
+                if d_sq * behind > bound * bound:
+                    continue
+            else:
+                q = bound + gamma * t
+                if d_sq * ahead > q * q:
+                    continue
+            dd = aligned_distance(h, o, n, gamma)
+            if dd < best or (dd == best and k < arg):
+                best = dd
+                arg = k
+                bound = best * (1.0 + GROUP_PRUNE_SLACK) + GROUP_RADIUS_SLACK
     index_out[b, i] = arg
 
 
@@ -144,23 +267,56 @@ def hand_object_penetration_kernel(
             wp.atomic_add(energy_out, b, weight * (margin - d))
 
 
+@wp.kernel(enable_backward=False)
+def hand_box_kernel(
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    shapes: HandShapes,
+    margin: float,
+    # outputs
+    box_lo_out: wp.array(dtype=wp.vec3),
+    box_hi_out: wp.array(dtype=wp.vec3),
+):
+    """Axis-aligned box (m, object frame) around the bounding spheres of every link of posed hand b, grown by margin
+    (+ GROUP_RADIUS_SLACK): no shape reaches a point outside it within margin. Launch dim B; link_rot, link_pos
+    [B, L]; box_lo_out, box_hi_out [B]. Off the tape (a cull)."""
+    b = wp.tid()
+    lo = wp.vec3(1.0e30)
+    hi = wp.vec3(-1.0e30)
+    for link in range(shapes.link_bound_radius.shape[0]):
+        r = shapes.link_bound_radius[link]
+        if r >= 0.0:
+            c = link_pos[b, link] + link_rot[b, link] * shapes.link_bound_centre[link]
+            e = r + margin + GROUP_RADIUS_SLACK
+            lo = wp.min(lo, c - wp.vec3(e))
+            hi = wp.max(hi, c + wp.vec3(e))
+    box_lo_out[b] = lo
+    box_hi_out[b] = hi
+
+
 @wp.kernel
 def object_hand_penetration_kernel(
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
     object_points: wp.array(dtype=wp.vec3),
     shapes: HandShapes,
+    hand_lo: wp.array(dtype=wp.vec3),
+    hand_hi: wp.array(dtype=wp.vec3),
     margin: float,
     weight: float,
     # outputs
     energy_out: wp.array(dtype=float),
 ):
     """Object in hand: weight * sum_{o, s} relu(margin - sdf_s(o)) over object points [N] and hand shapes
-    (HandModel.shapes, link-culled). Launch dim (B, N); link_rot, link_pos [B, L] on the tape. Catches edges and
-    corners between hand samples."""
+    (HandModel.shapes, link-culled). Launch dim (B, N); link_rot, link_pos [B, L] on the tape; hand_lo, hand_hi
+    [B] the hands' boxes (hand_box_kernel with this margin): points outside skip the loop over the links (they
+    add nothing). Catches edges and corners between hand samples."""
     b, i = wp.tid()
-    accumulate_hand_shapes(object_points[i], b, link_rot, link_pos, shapes, -1, SHAPES_LINEAR, margin, weight,
-                           energy_out)
+    x = object_points[i]
+    lo = hand_lo[b]
+    hi = hand_hi[b]
+    if x[0] >= lo[0] and x[1] >= lo[1] and x[2] >= lo[2] and x[0] <= hi[0] and x[1] <= hi[1] and x[2] <= hi[2]:
+        accumulate_hand_shapes(x, b, link_rot, link_pos, shapes, -1, SHAPES_LINEAR, margin, weight, energy_out)
 
 
 @wp.kernel
@@ -182,13 +338,50 @@ def select_best_kernel(
 
 
 # ------------------------------------------------------------------------------------------------- launchers
-def contact_argmin(hand_points, points, normals, gamma, index_out):
-    """Arg-min hand point [B, N] of every object point (off the tape): the constant of the map's gradient."""
-    wp.launch(contact_argmin_kernel, dim=index_out.shape, device=hand_points.device,
-              inputs=[hand_points, points, normals, gamma], outputs=[index_out], record_tape=False)
+GROUP_SIZE = 32  # hand points per group of the grouped arg-min at most (a link's samples: 32 on the shipped hands)
+
+
+def group_starts(labels, max_size: int = GROUP_SIZE) -> np.ndarray:
+    """Starts int32 [G + 1] of the groups of contact_argmin_grouped_kernel for points labelled labels [P] (their
+    links): runs of equal labels, each cut into pieces of at most max_size consecutive points (tight spheres)."""
+    labels = np.asarray(labels).reshape(-1)
+    runs = np.concatenate([[0], np.flatnonzero(np.diff(labels)) + 1, [len(labels)]]) if len(labels) else [0, 0]
+    starts = [k for a, b in zip(runs[:-1], runs[1:]) for k in range(int(a), int(b), max_size)]
+    return np.asarray(starts + [len(labels)], dtype=np.int32)
+
+
+def contact_argmin(hand_points, points, normals, gamma, index_out, group_start=None, spheres=None,
+                   warm: bool = False):
+    """Arg-min hand point [B, N] of every object point (off the tape): the constant of the map's gradient.
+
+    group_start: int [G + 1], the hand points in G groups of consecutive indices (group_starts): the grouped
+    search, same indices as the brute force, most points never visited; spheres: a vec4 [B, G] buffer for the
+    groups' bounds (allocated when None); warm: index_out holds valid indices (the last arg-min) to start from.
+    Without group_start: the brute force over all P points."""
+    d = hand_points.device
+    if group_start is None:
+        wp.launch(contact_argmin_kernel, dim=index_out.shape, device=d,
+                  inputs=[hand_points, points, normals, gamma], outputs=[index_out], record_tape=False)
+        return
+    B, G = hand_points.shape[0], group_start.shape[0] - 1
+    if spheres is None:
+        spheres = wp.empty((B, G), dtype=wp.vec4, device=d)
+    wp.launch(group_spheres_kernel, dim=(B, G), device=d, inputs=[hand_points, group_start], outputs=[spheres],
+              record_tape=False)
+    wp.launch(contact_argmin_grouped_kernel, dim=index_out.shape, device=d,
+              inputs=[hand_points, group_start, spheres, points, normals, gamma, int(bool(warm))], outputs=[index_out],
+              record_tape=False)
 
 
 def contact_values(hand_points, points, normals, index, gamma, sharpness, map_out):
     """Contact maps [B, N] at the given arg-mins (recorded on an active tape)."""
     wp.launch(contact_map_kernel, dim=map_out.shape, device=hand_points.device,
               inputs=[hand_points, points, normals, index, gamma, sharpness], outputs=[map_out])
+
+
+def contact_error(contact_map, target_map, starts_per_target, loss, weight, energy_out):
+    """E_c [B] of contact_error_kernel, accumulated into energy_out (recorded on an active tape; gradients flow to
+    both contact_map [B, N] and target_map [K, N])."""
+    wp.launch(contact_error_kernel, dim=contact_map.shape, device=contact_map.device,
+              inputs=[contact_map, target_map, int(starts_per_target), int(loss), float(weight)],
+              outputs=[energy_out])

@@ -169,3 +169,26 @@ def test_device_drift_kernel_matches_host_rule():
         host.update(q[:, qadr:qadr + 3], q[:, qadr + 3:qadr + 7])
     np.testing.assert_allclose(drift.numpy(), host.drift, atol=1e-5)
     np.testing.assert_allclose(rot.numpy(), host.rotation, atol=2e-3)
+
+
+def test_warp_steppers_per_scene_are_bounded(monkeypatch):
+    """A scene keeps its STEPPERS_PER_SCENE most recently used world counts (each holds the contact and constraint
+    buffers of its worlds), so validating many batch sizes does not grow device memory without bound."""
+    from warpgrasp.sim import steppers
+
+    made = []
+
+    class Fake:
+        def __init__(self, scene, worlds):
+            made.append(worlds)
+
+    monkeypatch.setattr(steppers, "WarpStepper", Fake)
+    scene = type("S", (), {})()
+    scene.steppers = {}
+    a = steppers.warp_stepper(scene, 60)
+    steppers.warp_stepper(scene, 120)
+    assert steppers.warp_stepper(scene, 60) is a  # reused, and now the most recent
+    steppers.warp_stepper(scene, 180)  # evicts 120, the least recently used
+    assert list(scene.steppers) == [60, 180] and made == [60, 120, 180]
+    steppers.warp_stepper(scene, 120)
+    assert made == [60, 120, 180, 120] and len(scene.steppers) == steppers.STEPPERS_PER_SCENE

@@ -3,19 +3,19 @@
     python tools/train_shipped_cvae.py generate --out build/cvae_data            # (a) contact-map dataset
     python tools/train_shipped_cvae.py train --data build/cvae_data              # (b) train, export, data card
     python tools/train_shipped_cvae.py all --out build/cvae_data                 # both
+    python tools/train_shipped_cvae.py card --data DIR --model cvae.pt --out DATA_CARD.md   # the card of any run
 
 (a) runs `warpgrasp dataset` with contact maps for GenDexGrasp's five hands on OBJECTS (rerunning resumes it).
 (b) trains with `warpgrasp.cvae.train` into a resumable work checkpoint (build/cvae/contact_cvae.train.pt;
 rerunning continues from its last epoch), then writes the weights without optimizer state (must stay < 5 MB) and
-a data card naming the hands, objects (with sha256), counts, seeds, epochs and final losses.
+a data card naming the hands, objects (with sha256), counts per hand and object, the train / test split by
+object, seeds, epochs and final losses (warpgrasp.cvae.card, as `warpgrasp cvae-card` writes it).
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import hashlib
-import json
 import os
 import subprocess
 import sys
@@ -98,173 +98,97 @@ def _shown_path(path: str) -> str:
     return os.path.relpath(path, ROOT) if path.startswith(ROOT + os.sep) else path
 
 
-def _fmt(x, spec=".4g"):
-    return "-" if x is None else format(x, spec)
+SHIPPED_INTRO = [
+    "`contact_cvae.pt` is the GenDexGrasp contact-map CVAE (`warpgrasp.cvae`) trained on contact maps that "
+    "warpgrasp itself generated (DiPGrasp planning, Newton / MuJoCo shake test, GenDexGrasp contact maps). "
+    "Made by `tools/train_shipped_cvae.py`; load it with `warpgrasp.cvae.load_model(warpgrasp.cvae."
+    "SHIPPED_WEIGHTS)`."]
+
+
+def _tool_command(a) -> str:
+    return (f"python tools/train_shipped_cvae.py train --data {_shown_path(a['data'])} --size {a['size']}"
+            + (f" --kl-schedule {a['kl_schedule']}" if a.get("kl_schedule") else "")
+            + (f" --beta-max {a['beta_max']:g}" if a.get("beta_max") is not None else "")
+            + (f" --free-bits {a['free_bits']:g}" if a.get("free_bits") is not None else "")
+            + (f" --test-objects {','.join(a['test_objects'])}" if a.get("test_objects") else "")
+            + f" --epochs {a['epochs']} --batch {a['batch']} --lr {a['lr']:g} --seed {a['seed']}"
+            f" --val-fraction {a['val_fraction']:g}")
 
 
 def train_and_export(data_dir: str, work: str, epochs: int, batch: int, lr: float, seed: int, val_fraction: float,
                      device: str, threads: int = 0, weights_dir: str = WEIGHTS_DIR, size: str = "default",
-                     beta_max: float | None = None) -> dict:
-    """(b) Train on data_dir, export weights + DATA_CARD.md into weights_dir. Returns the card's facts."""
+                     beta_max: float | None = None, kl_schedule: str | None = None, free_bits: float | None = None,
+                     test_objects=None) -> dict:
+    """(b) Train on data_dir, export weights + DATA_CARD.md into weights_dir. Returns the card's facts.
+
+    kl_schedule / beta_max / free_bits: the KL term (default: warpgrasp.cvae.train's measured DEFAULT_KL and
+    DEFAULT_FREE_BITS; naming a schedule starts from that kind's own defaults, as `warpgrasp train-cvae` does)."""
+    import dataclasses
+
     import torch
 
-    from warpgrasp.cvae import ContactCVAEConfig, ContactMapData, TrainOptions, export_weights, read_checkpoint, train
+    from warpgrasp.cvae import ContactCVAEConfig, ContactMapData, KLSchedule, TrainOptions, export_weights, train
+    from warpgrasp.cvae.card import card_facts, render_card
 
     if threads:
         torch.set_num_threads(threads)
     data = ContactMapData.from_dataset_dir(data_dir, keep="success")
-    manifest = {}
-    mpath = os.path.join(data_dir, "manifest.json")
-    if os.path.isfile(mpath):
-        with open(mpath) as f:
-            manifest = json.load(f)
     opts = TrainOptions()
-    if beta_max is not None:  # cap the KL weight (GenDexGrasp's schedule ends at 49.3, which collapses q(z) here)
-        import dataclasses
-
+    if kl_schedule is not None:
+        opts = dataclasses.replace(opts, kl=KLSchedule(kind=kl_schedule))
+    if beta_max is not None:  # cap the KL weight
         opts = dataclasses.replace(opts, kl=dataclasses.replace(opts.kl, beta_max=float(beta_max)))
+    if free_bits is not None:
+        opts = dataclasses.replace(opts, free_bits=float(free_bits))
     os.makedirs(work, exist_ok=True)
     ckpt_path = os.path.join(work, "contact_cvae.train.pt")
+    train_objects = [o for o in data.object_names if o not in set(test_objects or [])]
+    config = ContactCVAEConfig(norm_scale=data.select_objects(train_objects).norm_scale(),
+                               num_points=data.num_points, **MODEL_SIZES[size])
+    command = _tool_command(dict(data=data_dir, size=size, kl_schedule=kl_schedule, beta_max=beta_max,
+                                 free_bits=free_bits, test_objects=test_objects, epochs=epochs, batch=batch, lr=lr,
+                                 seed=seed, val_fraction=val_fraction))
     t0 = time.perf_counter()
-    config = ContactCVAEConfig(norm_scale=data.norm_scale(), num_points=data.num_points, **MODEL_SIZES[size])
-    history = train(data, ckpt_path, epochs=epochs, batch_size=batch, lr=lr, seed=seed, val_fraction=val_fraction,
-                    device=device, progress=True, resume=True, options=opts, config=config)
+    train(data, ckpt_path, epochs=epochs, batch_size=batch, lr=lr, seed=seed, val_fraction=val_fraction,
+                    device=device, progress=True, resume=True, options=opts, config=config,
+                    test_objects=test_objects, extra_info={"keep": "success", "command": command})
     seconds = time.perf_counter() - t0
-    ck = read_checkpoint(ckpt_path)
-    summary = data.summary()
-    objects = manifest.get("objects", {})
-    obj_rows = []
-    for name in data.object_names:
-        o = objects.get(name, {}) if isinstance(objects, dict) else {}
-        obj_rows.append({"name": name, "maps": summary["maps_per_object"][name],
-                         "source": os.path.basename(str(o.get("source", ""))) or "-",
-                         "sha256": o.get("file_sha256") or o.get("mesh_sha256") or o.get("sha256") or "-"})
-    gen = manifest.get("generation", {})
-    facts = {
-        "hands": sorted(summary.get("maps_per_hand", {})) or list(manifest.get("hands", {})),
-        "maps_per_hand": summary.get("maps_per_hand", {}), "objects": obj_rows,
-        "num_maps": len(data), "train_maps": ck["info"]["train_maps"], "val_maps": ck["info"]["val_maps"],
-        "num_points": data.num_points, "data_dir": _shown_path(data_dir),
-        "data_fingerprint": data.fingerprint(), "dataset_config_sha256": manifest.get("config_sha256"),
-        "data_seed": manifest.get("seeds", {}).get("base_seed", gen.get("base_seed")),
-        "per_object": gen.get("per_object"), "keep": gen.get("keep"),
-        "train_seed": seed, "size": size, "beta_max": opts.kl.beta_max, "epochs": len(history), "batch_size": batch,
-        "lr": lr, "val_fraction": val_fraction,
-        "options": opts.to_dict(), "config": ck["config"], "num_parameters": ck["num_parameters"],
-        "final": history[-1], "train_seconds_this_run": round(seconds, 1),
-        "mean_maps_per_second": round(sum(h["samples_per_second"] for h in history) / len(history), 2),
-        "device": str(device), "torch": str(torch.__version__),
-        "date": datetime.date.today().isoformat(),
-        "history": history, "heldout_objects": [o[4:] if o.startswith("ycb:") else o for o in HELDOUT_OBJECTS],
-    }
-    gen_seconds = manifest.get("seconds")
-    if isinstance(gen_seconds, dict) and gen_seconds:
-        facts["generation_note"] = (f"Generation took {sum(gen_seconds.values()) / 60:.1f} min of task time "
-                                    f"({manifest.get('counts', {}).get('planned')} grasps planned, "
-                                    f"{manifest.get('counts', {}).get('success')} held), serial, "
-                                    f"device {gen.get('device') or 'default'}.")
     os.makedirs(weights_dir, exist_ok=True)
     out = os.path.join(weights_dir, "contact_cvae.pt")
-    export_weights(ckpt_path, out, card={k: v for k, v in facts.items() if k not in ("objects", "history")},
-                   objects=[r["name"] for r in obj_rows])
+    summary = data.summary()
+    export_weights(ckpt_path, out, card={"hands": sorted(summary.get("maps_per_hand", {})), "size": size,
+                                         "train_seconds_this_run": round(seconds, 1)},
+                   objects=list(data.object_names))
     nbytes = os.path.getsize(out)
     if nbytes >= MAX_WEIGHTS_BYTES:
         raise SystemExit(f"{out} is {nbytes / 1e6:.2f} MB, over the 5 MB limit: shrink ContactCVAEConfig")
-    facts["weights_bytes"] = nbytes
-    facts["weights_sha256"] = _sha256(out)
+    facts = card_facts(out, data_dir, check_data=False)  # the data was just read for training
+    facts["data_dir"] = _shown_path(data_dir)
+    facts.update(weights_bytes=nbytes, weights_sha256=_sha256(out))
+    gen_seconds = facts.get("generation_seconds")
+    if isinstance(gen_seconds, dict) and gen_seconds:
+        counts = facts.get("generation_counts") or {}
+        facts["generation_note"] = (f"Generation took {sum(gen_seconds.values()) / 60:.1f} min of task time "
+                                    f"({counts.get('planned')} grasps planned, {counts.get('success')} held).")
+    heldout = ", ".join(o[4:] if o.startswith("ycb:") else o for o in HELDOUT_OBJECTS)
+    text = render_card(facts, intro=SHIPPED_INTRO, reproduce=[
+        f"python tools/train_shipped_cvae.py generate --out build/cvae_data --per-object {facts.get('per_object')} "
+        f"--data-seed {facts.get('data_seed')}", command], notes=[
+        f"- Never in the training data, for `bench/gendex_eval.py`: {heldout}; hands not trained on: leap, "
+        "schunk_svh, parallel_jaw.",
+        "- Data generation is deterministic given the seed (task seeds derive from it); on a different machine the "
+        "planner's float32 reductions may still differ in the last bits. Training on the CPU is not "
+        "bit-reproducible across runs (thread scheduling in torch's reductions)."])
     with open(os.path.join(weights_dir, "DATA_CARD.md"), "w") as f:
-        f.write(data_card(facts))
+        f.write(text)
     print(f"wrote {out} ({nbytes / 1e6:.2f} MB) and DATA_CARD.md: final train loss "
-          f"{facts['final']['train_loss']:.4g}, val loss {_fmt(facts['final']['val_loss'])}")
+          f"{facts['final']['train_loss']:.4g}, val loss {facts['final'].get('val_loss')}")
     return facts
-
-
-def data_card(f: dict) -> str:
-    fin = f["final"]
-    kl = f["options"]["kl"]
-    cfg = f["config"]
-    lines = [
-        "# Contact-map CVAE: data card",
-        "",
-        "`contact_cvae.pt` is the GenDexGrasp contact-map CVAE (`warpgrasp.cvae`) trained on contact maps that "
-        "warpgrasp itself generated (DiPGrasp planning, Newton / MuJoCo shake test, GenDexGrasp contact maps). "
-        "Made by `tools/train_shipped_cvae.py`; load it with `warpgrasp.cvae.load_model(warpgrasp.cvae."
-        "SHIPPED_WEIGHTS)`.",
-        "",
-        "## Data",
-        "",
-        f"- dataset: `{f['data_dir']}` (config sha256 `{f['dataset_config_sha256']}`), data fingerprint "
-        f"`{f['data_fingerprint'][:16]}`",
-        f"- generation: {f['per_object']} grasps planned per (hand, object), kept: {f['keep']}, base seed "
-        f"{f['data_seed']}; trained on the maps of grasps that held in the shake test (`success`)",
-        f"- contact maps: {f['num_maps']} ({f['train_maps']} train, {f['val_maps']} validation), "
-        f"{f['num_points']} surface samples per object",
-        "",
-        "| hand | maps |",
-        "|---|---|",
-        *[f"| {h} | {c} |" for h, c in sorted(f["maps_per_hand"].items())],
-        "",
-        "| object | source | sha256 | maps |",
-        "|---|---|---|---|",
-        *[f"| {o['name']} | {o['source']} | `{str(o['sha256'])[:16]}` | {o['maps']} |" for o in f["objects"]],
-        "",
-        "## Training",
-        "",
-        f"- network: latent {cfg['latent_dim']}, object PointNet {cfg['point_layers']} + {cfg['global_layers']}, "
-        f"posterior {cfg['posterior_layers']}, decoder {cfg['decoder_layers']} -> 1; {f['num_parameters']:,} "
-        f"parameters; norm_scale {cfg['norm_scale']:.4f} m",
-        f"- loss: {f['options']['recon_weight']:g} x {f['options']['recon']} (alpha {f['options']['attn_alpha']:g})"
-        f" + beta x KL, beta schedule {kl['kind']} (beta0 {kl['beta0']:g}, x{kl['growth']:g} every {kl['every']} "
-        f"epochs, cap {kl['beta_max']:g})",
-        f"- Adam lr {f['lr']:g}, batch {f['batch_size']}, {f['epochs']} epochs, seed {f['train_seed']}, "
-        f"validation fraction {f['val_fraction']:g}",
-        f"- device {f['device']}, torch {f['torch']}, {f['mean_maps_per_second']} maps/s, {f['date']}",
-        "",
-        "## Final losses (last epoch)",
-        "",
-        "| split | loss | recon | KL | MSE |",
-        "|---|---|---|---|---|",
-        f"| train | {_fmt(fin['train_loss'])} | {_fmt(fin['train_recon'])} | {_fmt(fin['train_kl'])} | "
-        f"{_fmt(fin['train_mse'])} |",
-        f"| validation | {_fmt(fin['val_loss'])} | {_fmt(fin['val_recon'])} | {_fmt(fin['val_kl'])} | "
-        f"{_fmt(fin['val_mse'])} |",
-        "",
-        "## Loss curve",
-        "",
-        "| epoch | beta | train loss | train recon | train KL | val loss | val MSE | s |",
-        "|---|---|---|---|---|---|---|---|",
-        *[f"| {h['epoch']} | {h['beta']:.3g} | {_fmt(h['train_loss'])} | {_fmt(h['train_recon'])} | "
-          f"{_fmt(h['train_kl'])} | {_fmt(h.get('val_loss'))} | {_fmt(h.get('val_mse'))} | {h['seconds']:.0f} |"
-          for h in f.get("history", [])],
-        "",
-        "## Held out",
-        "",
-        f"Never in the training data, for `bench/gendex_eval.py`: {', '.join(f.get('heldout_objects', []))}; "
-        "hands not trained on: leap, schunk_svh, parallel_jaw.",
-        "",
-        "## Reproduce",
-        "",
-        "```bash",
-        f"python tools/train_shipped_cvae.py generate --out build/cvae_data --per-object {f['per_object']} "
-        f"--data-seed {f['data_seed']}",
-        f"python tools/train_shipped_cvae.py train --data build/cvae_data --size {f['size']} --beta-max "
-        f"{f['beta_max']:g} --epochs {f['epochs']} "
-        f"--batch {f['batch_size']} --lr {f['lr']:g} --seed {f['train_seed']} --val-fraction {f['val_fraction']:g}",
-        "```",
-        "",
-        "Data generation is deterministic given the seed (task seeds derive from it); on a different machine the "
-        "planner's float32 reductions may still differ in the last bits.",
-        f"{f.get('generation_note', '')}",
-        "",
-        f"Weights: {f['weights_bytes']:,} bytes, sha256 `{f['weights_sha256']}`.",
-        "",
-    ]
-    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("step", choices=["generate", "train", "all"])
+    p.add_argument("step", choices=["generate", "train", "all", "card"])
     p.add_argument("--data", default=os.path.join(ROOT, "build", "cvae_data"), help="dataset directory to train on")
     p.add_argument("--out", default=None, help="dataset directory to generate (default: --data)")
     p.add_argument("--work", default=os.path.join(ROOT, "build", "cvae"), help="resumable training checkpoint dir")
@@ -280,15 +204,30 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads")
     p.add_argument("--weights-dir", default=WEIGHTS_DIR)
     p.add_argument("--size", choices=sorted(MODEL_SIZES), default="default", help="network sizes (MODEL_SIZES)")
-    p.add_argument("--beta-max", type=float, default=None,
-                   help="cap of the KL weight (default: GenDexGrasp's 50); 1 keeps the latent in use on ~1k maps")
+    p.add_argument("--beta-max", type=float, default=None, help="cap of the KL weight")
+    p.add_argument("--kl-schedule", default=None, choices=["gendexgrasp", "linear", "cyclic", "constant"],
+                   help="KL schedule (default: warpgrasp.cvae.train.DEFAULT_KL, the measured remedy)")
+    p.add_argument("--free-bits", type=float, default=None, help="KL floor per latent dim, nats (default: "
+                                                                  "warpgrasp.cvae.train.DEFAULT_FREE_BITS)")
+    p.add_argument("--test-objects", default=None, help="comma-separated objects held out of training (by object)")
+    p.add_argument("--model", default=None, help="card: the checkpoint to describe")
+    p.add_argument("--card-out", "--card", dest="card_out", default=None, help="card: markdown file to write")
     a = p.parse_args(argv)
+    if a.step == "card":
+        from warpgrasp.cvae.card import write_card
+
+        if not (a.model and (a.card_out or a.out)):
+            raise SystemExit("card needs --model M and --out FILE (or --card FILE), with --data DIR")
+        write_card(a.model, a.data, a.card_out or a.out)
+        print(f"wrote {a.card_out or a.out}")
+        return 0
     data = a.out or a.data
     if a.step in ("generate", "all"):
         generate(data, per_object=a.per_object, seed=a.data_seed, device=a.gen_device)
     if a.step in ("train", "all"):
+        tests = [t for t in (a.test_objects or "").split(",") if t] or None
         train_and_export(data, a.work, a.epochs, a.batch, a.lr, a.seed, a.val_fraction, a.device, a.threads,
-                         a.weights_dir, a.size, a.beta_max)
+                         a.weights_dir, a.size, a.beta_max, a.kl_schedule, a.free_bits, tests)
     return 0
 
 

@@ -18,10 +18,21 @@ from .kinematics import forward_kinematics, to_pose_array, transform_samples
 from .types import HandModel, ObjectModel
 
 __all__ = ["contact_map", "contact_map_device", "contact_map_from_points", "contact_map_reference",
-           "object_points", "GAMMA", "SHARPNESS"]
+           "object_points", "point_groups", "GAMMA", "SHARPNESS"]
 
 GAMMA = 2.0  # GenDexGrasp: exp(2 (1 - cos))
 SHARPNESS = 10.0  # GenDexGrasp: sigmoid(10 sqrt(D)), D in metres
+
+
+def point_groups(count: int, labels=None, device=None) -> wp.array:
+    """Group starts int [G + 1] of `count` hand points for the grouped arg-min (kernels.contact_map.group_starts):
+    runs of equal `labels` [count] (e.g. the samples' links; None: one run), cut into pieces of at most
+    kernels.contact_map.GROUP_SIZE consecutive points. A hand's surface samples have theirs:
+    HandModel.surface_groups."""
+    labels = np.zeros(count, dtype=np.int64) if labels is None else np.asarray(labels).reshape(-1)
+    if len(labels) != count:
+        raise OptionsError(f"labels has {len(labels)} entries for {count} points")
+    return wp.array(ck.group_starts(labels), dtype=int, device=device)
 
 
 def object_points(obj: ObjectModel, points=None, normals=None):
@@ -50,11 +61,13 @@ def object_points(obj: ObjectModel, points=None, normals=None):
 
 
 def contact_map_from_points(hand_points: wp.array, points: wp.array, normals: wp.array, out: wp.array | None = None,
-                            index: wp.array | None = None, gamma: float = GAMMA, sharpness: float = SHARPNESS):
+                            index: wp.array | None = None, gamma: float = GAMMA, sharpness: float = SHARPNESS,
+                            groups: wp.array | None = None):
     """Contact maps [B, N] of world hand points hand_points vec3 [B, P] on points / normals vec3 [N].
 
     The arg-min is computed off the tape into `index` (int [B, N]); the map itself is recorded on an active
-    wp.Tape, so tape.backward fills hand_points.grad. Pass `out` / `index` to reuse buffers.
+    wp.Tape, so tape.backward fills hand_points.grad. Pass `out` / `index` to reuse buffers. groups: the points'
+    point_groups (default: runs of kernels.contact_map.GROUP_SIZE consecutive points); the result does not depend on it.
     """
     B, N = hand_points.shape[0], points.shape[0]
     d = hand_points.device
@@ -62,7 +75,9 @@ def contact_map_from_points(hand_points: wp.array, points: wp.array, normals: wp
         out = wp.zeros((B, N), dtype=float, device=d, requires_grad=hand_points.requires_grad)
     if index is None:
         index = wp.zeros((B, N), dtype=int, device=d)
-    ck.contact_argmin(hand_points, points, normals, gamma, index)
+    if groups is None:
+        groups = point_groups(hand_points.shape[1], device=d)
+    ck.contact_argmin(hand_points, points, normals, gamma, index, groups)
     ck.contact_values(hand_points, points, normals, index, gamma, sharpness, out)
     return out
 
@@ -73,7 +88,8 @@ def contact_map_device(hand: HandModel, pose: wp.array, points: wp.array, normal
     Inside a wp.Tape with pose.requires_grad, tape.backward gives pose.grad (wrist and joints)."""
     link_rot, link_pos = forward_kinematics(hand, pose)
     surf, _ = transform_samples(hand, link_rot, link_pos, "surface")
-    return contact_map_from_points(surf, points, normals, out=out, gamma=gamma, sharpness=sharpness)
+    return contact_map_from_points(surf, points, normals, out=out, gamma=gamma, sharpness=sharpness,
+                                   groups=hand.surface_groups)
 
 
 def contact_map(hand: HandModel, obj: ObjectModel, pose, points=None, normals=None, gamma: float = GAMMA,

@@ -14,6 +14,7 @@ from .hand_description import HandDescription, read_description
 from .hand_geometry import link_fk_numpy, shape_mesh, shape_sdf_numpy
 from .hand_spec import build_spec, find_spec_file, read_spec, warn_inferred
 from .sampling import sample_surface_fps
+from .kernels.contact_map import group_starts
 from .kernels.hand_shapes import HandShapes
 from .types import HandModel
 
@@ -182,6 +183,7 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
         joint_post_pos=arr([j.post[:3, 3] for j in desc.joints], wp.vec3),
         surface_link=arr(surface[0], int), surface_local=arr(surface[1], wp.vec3),
         surface_normal_local=arr(surface[2], wp.vec3), surface_inner=arr(inner, float),
+        surface_groups=arr(group_starts(surface[0]), int),
         collision_link=arr(collision[0], int), collision_local=arr(collision[1], wp.vec3),
         collision_normal_local=arr(collision[2], wp.vec3),
         **shape_arrays,

@@ -9,7 +9,8 @@ State (device arrays of one chunk of B grasps): `pose` [B, D] and its Adam momen
 (`link_rot`, `link_pos` [B, L], world surface samples `surf`, `surf_n` [B, P] and collision samples `col`,
 `col_n` [B, Q]); correspondences, computed off the tape and constant in the gradient (nearest object points of
 the surface samples and the force-closure contacts, nearest object points of the collision samples, contact-map
-arg-mins, nearest obstacle points); `energy` [B].
+arg-mins, nearest obstacle points); `energy` [B]. The contact-map arg-min is a grouped search over the hand's
+links (kernels.contact_map.contact_argmin_grouped_kernel) started from the last arg-min.
 
 Terms: `TERMS` is the one registry of energy terms. A `Term` names the options field that holds its weight, the
 correspondences it reads, and its launch, which adds weight x E_b into an energy array on the tape. A search
@@ -50,14 +51,15 @@ from .types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["Search", "Term", "TERMS", "register_term", "PLAN_TERMS", "SCENE_TERMS", "FIT_TERMS", "ContactTarget",
            "SceneObstacles", "descend", "evaluate", "evaluate_energy", "memory_per_pose", "chunk_size", "chunks",
-           "adam_groups", "worker_threads", "search_field", "term_weights"]
+           "adam_groups", "worker_threads", "search_field", "term_weights", "run_chunks"]
 
 @dataclass(frozen=True)
 class Term:
     """One energy term of the registry.
 
     name: key in Grasps.terms; weight: the options field holding its weight (PlanOptions / FitOptions);
-    reads: correspondences it needs ("surface", "collision", "collision_full", "contact_map", "obstacles");
+    reads: correspondences it needs ("surface", "collision", "collision_full" (every collision sample within
+    penetration_margin of the object's box, matched at any depth), "contact_map", "obstacles");
     launch(search, out, weight): adds weight x E_b into out [B] (recorded on the active tape).
     """
 
@@ -162,9 +164,12 @@ def _penetration(s, out, w):
     h, margin = s.hand, s.options.penetration_margin
     wp.launch(cmap_kernels.hand_object_penetration_kernel, dim=(s.B, h.collision_count), device=s.device,
               inputs=[s.col, s.col_c, s.col_cn, margin, w / h.collision_count], outputs=[out])
+    # the hands' boxes, off the tape: object points outside one cannot be within margin of that hand's shapes
+    wp.launch(cmap_kernels.hand_box_kernel, dim=s.B, device=s.device, inputs=[s.link_rot, s.link_pos, h.shapes, margin],
+              outputs=[s.hand_lo, s.hand_hi], record_tape=False)
     wp.launch(cmap_kernels.object_hand_penetration_kernel, dim=(s.B, s.pen_points.shape[0]), device=s.device,
-              inputs=[s.link_rot, s.link_pos, s.pen_points, h.shapes, margin, w / s.pen_points.shape[0]],
-              outputs=[out])
+              inputs=[s.link_rot, s.link_pos, s.pen_points, h.shapes, s.hand_lo, s.hand_hi, margin,
+                      w / s.pen_points.shape[0]], outputs=[out])
 
 
 for _term in (
@@ -192,6 +197,8 @@ PLAN_TERMS = ("point_plane", "normal", "force_closure", "collision_hand", "colli
               "self_collision")
 SCENE_TERMS = ("collision_scene", "object_scene", "table")
 FIT_TERMS = ("contact_error", "penetration", "joint_limit", "self_collision")
+# m beyond penetration_margin: E_pen's box cull (Search.correspond) never drops a sample that counts
+PENETRATION_BOX_SLACK = 1e-4
 
 
 # ------------------------------------------------------------------------------------------- the engine
@@ -275,9 +282,12 @@ class Search:
             self.barrier_points = obj.surface_points[: min(obj.surface_count, options.barrier_object_points)]
         if "penetration" in self.terms:
             self.pen_points = obj.surface_points[: min(obj.surface_count, options.penetration_object_points)]
+            self.hand_lo, self.hand_hi = z(B, wp.vec3), z(B, wp.vec3)  # boxes of the posed hands (E_pen's cull)
         if "contact_map" in reads:
             N = target.points.shape[0]
             self.cmap_index, self.cmap = z((B, N), int), z((B, N), float, True)
+            self.cmap_spheres = z((B, hand.surface_groups.shape[0] - 1), wp.vec4)  # the arg-min's group bounds
+            self.cmap_warm = False  # cmap_index holds an arg-min to start the next one from
         if "obstacles" in reads and obstacles.cloud is not None:
             cloud = obstacles.cloud
             self.obs_c, self.obs_cn, self.obs_d = z((B, Q), wp.vec3), z((B, Q), wp.vec3), z((B, Q))
@@ -294,7 +304,8 @@ class Search:
                    {"surface": (self.surf, self.surf_n), "collision": (self.col, self.col_n)})
 
     def correspond(self, rematch: bool = True):
-        """Correspondences off the tape; the surface matches (and force-closure contacts) only when rematch."""
+        """Correspondences off the tape; the surface matches (and force-closure contacts) and the contact-map
+        arg-mins only when rematch."""
         h, o, opt = self.hand, self.obj, self.options
         if rematch and "surface" in self.reads:
             matching.match_surface(o, float(opt.match_max_distance), opt.fc_nearest_fraction, h.surface_inner,
@@ -305,11 +316,16 @@ class Search:
             matching.match_near(o, reach, h.spec.object_threshold, self.col, self.col_c, self.col_cn, self.col_d,
                                 self._field)
         if "collision_full" in self.reads:
-            matching.match_all(o, float(max(0.2, 2.0 * o.extent)), self.col, self.col_c, self.col_cn, self.col_d,
-                               self._field)
-        if "contact_map" in self.reads:
+            # E_pen counts a sample only within penetration_margin outside the object: samples farther outside its
+            # box are left unmatched unqueried (same energy, most of the hand skips the BVH)
+            box = float(getattr(opt, "penetration_margin", 0.0)) + PENETRATION_BOX_SLACK
+            matching.match_near(o, float(max(0.2, 2.0 * o.extent)), box, self.col, self.col_c, self.col_cn,
+                                self.col_d, self._field)
+        if "contact_map" in self.reads and (rematch or not self.cmap_warm):
             t = self.target
-            cmap_kernels.contact_argmin(self.surf, t.points, t.normals, GAMMA, self.cmap_index)
+            cmap_kernels.contact_argmin(self.surf, t.points, t.normals, GAMMA, self.cmap_index,
+                                        self.hand.surface_groups, self.cmap_spheres, warm=self.cmap_warm)
+            self.cmap_warm = True
         if "obstacles" in self.reads and self.obstacles.cloud is not None:
             matching.match_near(self.obstacles.cloud, self.obstacles.shell_depth, h.spec.object_threshold, self.col,
                                 self.obs_c, self.obs_cn, self.obs_d)
@@ -345,7 +361,7 @@ class Search:
     def step(self, rematch: bool = True):
         """One optimiser step; on CUDA each step variant runs eagerly once (compiling its kernels), is then
         captured as a graph and replayed."""
-        key = bool(rematch) and "surface" in self.reads
+        key = bool(rematch) and bool(self.reads & {"surface", "contact_map"})
         if not self.cuda_graph:
             self._step_body(key)
             return
@@ -360,7 +376,8 @@ class Search:
             wp.capture_launch(self.graphs[key])
 
     def run(self, steps: int, rematch_every: int = 1, progress=None, stop: threading.Event | None = None):
-        """`steps` optimiser steps, surface correspondences re-matched every `rematch_every` steps (paper: 10).
+        """`steps` optimiser steps, surface correspondences and contact-map arg-mins re-matched every
+        `rematch_every` steps (DiPGrasp: 10; the fit: FitOptions.contact_rematch_every).
         progress: callable(n) told of each finished step; stop: an event that ends the run early when set."""
         for k in range(steps):
             if stop is not None and stop.is_set():
@@ -514,14 +531,26 @@ def _in_threads(fn, ranges, threads: int, device, terms):
 MIN_GRASPS_PER_THREAD = 16
 
 
-def _ranges(hand, options, terms, total: int, threads: int):
-    """Chunks of a run: within the memory budget (chunk_size) and, on several threads, at least
-    min(threads, total // MIN_GRASPS_PER_THREAD) of them, as even as the budget allows."""
-    per = chunk_size(hand, options, terms)
+def _ranges(hand, options, terms, total: int, threads: int, multiple: int = 1, map_points: int = 0):
+    """Chunks of a run: within the memory budget (chunk_size), each a multiple of `multiple` rows, and, on several
+    threads, at least min(threads, total // MIN_GRASPS_PER_THREAD) of them, as even as the budget allows."""
+    per = chunk_size(hand, options, terms, map_points)
     split = min(threads, total // MIN_GRASPS_PER_THREAD)
     if split > 1:
-        per = min(per, -(-total // split))
-    return list(chunks(total, per))
+        units = -(-total // multiple)  # whole groups of `multiple` rows, shared out over `split` chunks
+        per = min(per, multiple * -(-units // split))
+    return list(chunks(total, per, multiple))
+
+
+def run_chunks(fn, hand: HandModel, options, terms, total: int, threads: int | None = None, multiple: int = 1,
+               map_points: int = 0) -> list:
+    """[fn(a, b, stop) for every chunk (a, b) of range(total)], in chunk order: chunks within the memory budget,
+    each a multiple of `multiple` rows (a fit's whole maps), run in worker threads on CPU (worker_threads; at
+    least min(threads, total // MIN_GRASPS_PER_THREAD) chunks). fn builds its own Search of rows a:b and runs it
+    with `stop` (a threading.Event set on Ctrl-C); map_points: N of contact_error's map (chunk_size)."""
+    n_threads = worker_threads(hand.device, options, threads)
+    ranges = _ranges(hand, options, terms, total, n_threads, multiple, map_points)
+    return _in_threads(fn, ranges, n_threads, hand.device, terms)
 
 
 def descend(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options, steps: int, rematch_every: int = 1,

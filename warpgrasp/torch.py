@@ -3,6 +3,7 @@
     from warpgrasp.torch import ContactMap, HandEnergy
     cmap = ContactMap(hand, obj)(pose)          # [B, N], differentiable w.r.t. pose [B, 9 + dof]
     energy = HandEnergy(hand, obj)(pose)        # [B] DiPGrasp total energy (planner weights, PlanOptions)
+    e_c = contact_map_error_torch(cmap, target) # [B] GenDexGrasp's fitting term E_c, differentiable w.r.t. both maps
 
 Tensors are wrapped zero-copy (wp.from_torch / wp.to_torch); the Warp kernels run in float32 on the hand's
 device (a CPU tensor needs a CPU hand, a CUDA tensor a hand on that CUDA device), inputs of another dtype are
@@ -17,10 +18,10 @@ import warp as wp
 from .contact_maps import GAMMA, SHARPNESS, contact_map_from_points, object_points
 from .errors import OptionsError
 
-__all__ = ["contact_map_torch", "hand_energy_torch", "ContactMap", "HandEnergy", "ContactMapFunction",
-           "HandEnergyFunction"]
+__all__ = ["contact_map_torch", "hand_energy_torch", "contact_map_error_torch", "ContactMap", "HandEnergy",
+           "ContactMapFunction", "HandEnergyFunction", "ContactMapErrorFunction"]
 
-_LAZY = ("ContactMap", "HandEnergy", "ContactMapFunction", "HandEnergyFunction")
+_LAZY = ("ContactMap", "HandEnergy", "ContactMapFunction", "HandEnergyFunction", "ContactMapErrorFunction")
 
 
 def _wp_device(hand, t):
@@ -148,9 +149,50 @@ def _build():
     class HandEnergyFunction(RunnerFunction):
         """apply(pose [B, D], runner) -> DiPGrasp total energy [B]."""
 
+    class ContactMapErrorFunction(torch.autograd.Function):
+        """apply(contact_map [B, N], target_map [B, N], loss code, weight) -> E_c [B] from
+        kernels.contact_map.contact_error_kernel; backward replays its Warp tape into both maps."""
+
+        @staticmethod
+        def forward(ctx, contact_map, target_map, loss, weight):
+            if contact_map.ndim != 2 or target_map.shape != contact_map.shape:
+                raise OptionsError(f"contact_map and target_map must both be [B, N], got {tuple(contact_map.shape)} "
+                                   f"and {tuple(target_map.shape)}")
+            if contact_map.device != target_map.device:
+                raise OptionsError(f"contact_map is on {contact_map.device} but target_map on {target_map.device}")
+            from .kernels.contact_map import contact_error
+
+            wp.init()  # no hand was loaded on this path: Warp may not be initialised yet
+            dev = str(wp.device_from_torch(contact_map.device))
+            c = contact_map.detach().to(torch.float32).contiguous()
+            t = target_map.detach().to(torch.float32).contiguous()
+            gc, gt = torch.zeros_like(c), torch.zeros_like(t)
+            c_wp = wp.from_torch(c, dtype=wp.float32, grad=gc, requires_grad=True)
+            t_wp = wp.from_torch(t, dtype=wp.float32, grad=gt, requires_grad=True)
+            out = torch.zeros(c.shape[0], dtype=torch.float32, device=c.device)
+            out_wp = wp.from_torch(out, dtype=wp.float32, requires_grad=True)
+            tape = wp.Tape()
+            with _stream(dev), wp.ScopedDevice(dev):
+                with tape:
+                    contact_error(c_wp, t_wp, 1, loss, weight, out_wp)
+            ctx.saved = (tape, out_wp, gc, gt, c_wp, t_wp)
+            ctx.dtypes = (contact_map.dtype, target_map.dtype)
+            return out.to(contact_map.dtype) if contact_map.dtype != torch.float32 else out
+
+        @staticmethod
+        def backward(ctx, grad_out):
+            tape, out_wp, gc, gt, c_wp, _t = ctx.saved
+            g = _fresh(grad_out, torch)
+            with _stream(str(c_wp.device)):
+                tape.backward(grads={out_wp: wp.from_torch(g, dtype=wp.float32)})
+            dc, dt = gc.clone().to(ctx.dtypes[0]), gt.clone().to(ctx.dtypes[1])
+            tape.zero()
+            return dc, dt, None, None
+
     class ContactMap(torch.nn.Module):
         """nn.Module: forward(pose [B, 9 + dof]) -> GenDexGrasp contact maps [B, N] on the object's surface
-        samples (or the given points [N, 3] / normals [N, 3]), differentiable w.r.t. pose."""
+        samples (or the given points [N, 3] / normals [N, 3]), differentiable w.r.t. pose. obj may be None when
+        points and normals are wp.arrays on the hand's device."""
 
         def __init__(self, hand, obj, points=None, normals=None):
             super().__init__()
@@ -171,7 +213,7 @@ def _build():
             return HandEnergyFunction.apply(pose, self.runner)
 
     globals().update(ContactMapFunction=ContactMapFunction, HandEnergyFunction=HandEnergyFunction,
-                     ContactMap=ContactMap, HandEnergy=HandEnergy)
+                     ContactMapErrorFunction=ContactMapErrorFunction, ContactMap=ContactMap, HandEnergy=HandEnergy)
 
 
 def __getattr__(name):
@@ -190,3 +232,16 @@ def contact_map_torch(hand, obj, pose, points=None, normals=None):
 def hand_energy_torch(hand, obj, pose, options=None):
     """Functional form of HandEnergy: DiPGrasp total energy [B] of a torch pose tensor [B, 9 + dof]."""
     return __getattr__("HandEnergy")(hand, obj, options)(pose)
+
+
+def contact_map_error_torch(contact_map, target_map, loss: str = "l1", weight: float = 1.0):
+    """GenDexGrasp's contact-map energy E_c [B] = weight * mean_o err(contact_map[b, o] - target_map[b, o]) of two
+    torch maps [B, N] on one device, computed by the fitter's own Warp kernel (kernels.contact_map.
+    contact_error_kernel, the `contact_error` term of warpgrasp.search / gendex.fit) and differentiable w.r.t.
+    both maps. loss: "l1" (smoothed |x|: sqrt(x^2 + 1e-8) - 1e-4, GenDexGrasp's code) or "l2" (x^2)."""
+    from .kernels.contact_map import LOSS_L1, LOSS_L2
+
+    if loss not in ("l1", "l2"):
+        raise OptionsError(f"loss must be 'l1' or 'l2', got {loss!r}")
+    code = int(LOSS_L1 if loss == "l1" else LOSS_L2)
+    return __getattr__("ContactMapErrorFunction").apply(contact_map, target_map, code, float(weight))

@@ -61,6 +61,7 @@ class HandModel:
     surface_local: wp.array  # vec3, m, link frame
     surface_normal_local: wp.array  # vec3, unit, link frame
     surface_inner: wp.array  # float: 1 on the grasping side (faces the closed hand's middle), else 0
+    surface_groups: wp.array  # int [G + 1]: the samples as runs of one link, <= 32 each (contact map arg-min)
 
     # Collision samples on every link with geometry, for hand -> object penetration queries [Q]
     collision_link: wp.array  # int

@@ -85,9 +85,12 @@ def record(device="cpu"):
 
     jg = wg.plan(jaw, box, 2, seed=0, options=short)
     target = contact_map(jaw, box, jg.pose[:1])
-    from warpgrasp.gendex import fit_contact_map
+    from warpgrasp.gendex import FitOptions, fit_contact_map
 
-    f = fit_contact_map(jaw, box, target, num_starts=3, steps=5, seed=0, return_all=True)
+    # the fit as recorded: arg-mins every step and E_pen on the BVH (issue 18 made both CPU speed-ups defaults,
+    # contact_rematch_every=10 and object_field=True; tests/test_gendex_fit_speed.py covers them)
+    exact = FitOptions(contact_rematch_every=1, object_field=False)
+    f = fit_contact_map(jaw, box, target, num_starts=3, steps=5, seed=0, return_all=True, options=exact)
     out.update(fit_pose=f.pose, fit_energy=f.energy, fit_mae=f.terms["contact_mae"])
 
     from warpgrasp.datasets.mala import MalaOptions, mala_sample

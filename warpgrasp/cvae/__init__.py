@@ -6,17 +6,21 @@
     history = train(data, "model.pt", epochs=36)             # resumable: train(..., resume=True)
     model = load_model("model.pt")
     maps = sample_contact_maps(model, wg.load_object("can"), k=16, seed=0)   # [16, 2048] in [0, 1], sharpened
+    report = evaluate_model("model.pt", data)                # held-out diversity, reconstruction, realism (JSON)
 
 This subpackage is the only part of warpgrasp that needs torch (`pip install torch`; on CPU-only machines
 `pip install torch --index-url https://download.pytorch.org/whl/cpu`). model.py: network, checkpoints, sampling;
-train.py: loss, KL schedule, training loop; data.py: data loading; cli.py: `warpgrasp train-cvae`.
+train.py: loss, KL schedule and free bits, the optional Warp fit term, training loop; data.py: data loading and
+splits by object; evaluate.py: held-out metrics; card.py: data cards; cli.py: `warpgrasp train-cvae`, `eval-cvae`,
+`cvae-card`.
 """
 
 import os as _os
 
 __all__ = ["ContactMapData", "ContactCVAE", "ContactCVAEConfig", "CVAEError", "KLSchedule", "TrainOptions",
            "train", "load_model", "sample_contact_maps", "sharpen_maps", "save_checkpoint", "read_checkpoint",
-           "export_weights", "cvae_loss", "reconstruction_loss", "SHIPPED_WEIGHTS", "TORCH_MISSING_MESSAGE"]
+           "export_weights", "cvae_loss", "reconstruction_loss", "kl_term", "FitTerm", "evaluate_model",
+           "store_evaluation", "write_card", "SHIPPED_WEIGHTS", "TORCH_MISSING_MESSAGE"]
 
 SHIPPED_WEIGHTS = _os.path.join(_os.path.dirname(__file__), "weights", "contact_cvae.pt")
 TORCH_MISSING_MESSAGE = (
@@ -41,5 +45,7 @@ else:
     from .data import ContactMapData  # noqa: F401
     from .model import (ContactCVAE, ContactCVAEConfig, CVAEError, load_model, read_checkpoint,  # noqa: F401
                         sample_contact_maps, save_checkpoint, sharpen_maps)
-    from .train import (KLSchedule, TrainOptions, cvae_loss, export_weights, reconstruction_loss,  # noqa: F401
-                        train)
+    from .card import write_card  # noqa: F401
+    from .evaluate import evaluate_model, store_evaluation  # noqa: F401
+    from .train import (FitTerm, KLSchedule, TrainOptions, cvae_loss, export_weights, kl_term,  # noqa: F401
+                        reconstruction_loss, train)

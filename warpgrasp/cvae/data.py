@@ -8,6 +8,9 @@
     object_index [K] int64  which object each map is on
     object_names [M] str    (default "object0", ...)
     hands        [K] str or None   hand that made each map (for data cards; the model ignores it)
+    poses        [K, D] float32 or None   the grasp vector that made each map (README's layout, object frame),
+                            NaN-padded to the widest hand's D = 9 + dof; rows without a recorded pose are all NaN.
+                            Read from the shards' `pose` column; used by the optional Warp fit term of training.
 
 Build it from arrays (`ContactMapData.from_arrays`) or from a dataset folder (`ContactMapData.from_dataset_dir`),
 normally one written by `warpgrasp dataset` (warpgrasp/datasets/format.py), read through
@@ -61,6 +64,7 @@ class ContactMapData:
     object_names: list = field(default_factory=list)
     hands: list | None = None
     source: str = "arrays"
+    poses: np.ndarray | None = None
 
     def __post_init__(self):
         self.points = np.ascontiguousarray(self.points, dtype=np.float32)
@@ -93,13 +97,21 @@ class ContactMapData:
             self.hands = [str(h) for h in self.hands]
             if len(self.hands) != len(C):
                 raise CVAEError(f"{len(self.hands)} hand names for {len(C)} contact maps")
+        if self.poses is not None:
+            self.poses = np.ascontiguousarray(self.poses, dtype=np.float32)
+            if self.poses.ndim != 2 or len(self.poses) != len(C) or self.poses.shape[1] < 9:
+                raise CVAEError(f"poses must be [K, D] with K = {len(C)} maps and D >= 9, got {self.poses.shape}")
+            if self.hands is None:
+                raise CVAEError("poses given without hands: a grasp vector means nothing without its hand")
 
     # -- construction -------------------------------------------------------------------------------------------
     @staticmethod
-    def from_arrays(points, normals, maps, object_index, object_names=None, hands=None) -> "ContactMapData":
-        """From in-memory arrays: points / normals [M, N, 3], maps [K, N] in [0, 1], object_index [K] int."""
+    def from_arrays(points, normals, maps, object_index, object_names=None, hands=None,
+                    poses=None) -> "ContactMapData":
+        """From in-memory arrays: points / normals [M, N, 3], maps [K, N] in [0, 1], object_index [K] int; hands
+        [K] str and poses [K, D] (NaN-padded grasp vectors) optional."""
         return ContactMapData(points, normals, maps, object_index, list(object_names or []),
-                              None if hands is None else list(hands))
+                              None if hands is None else list(hands), poses=poses)
 
     @staticmethod
     def from_dataset_dir(path, keep: str = "success") -> "ContactMapData":
@@ -132,7 +144,49 @@ class ContactMapData:
         rows = np.asarray(rows, dtype=np.int64)
         return ContactMapData(self.points, self.normals, self.maps[rows], self.object_index[rows],
                               list(self.object_names), None if self.hands is None else [self.hands[r] for r in rows],
-                              self.source)
+                              self.source, None if self.poses is None else self.poses[rows])
+
+    def select_objects(self, names) -> "ContactMapData":
+        """Only the objects `names` (in this data's order) and their maps; the other objects' geometry is dropped
+        too. Unknown names raise CVAEError."""
+        names = [str(n) for n in names]
+        unknown = sorted(set(names) - set(self.object_names))
+        if unknown:
+            raise CVAEError(f"objects {unknown} are not in the data; it has {self.object_names}")
+        keep = [j for j, n in enumerate(self.object_names) if n in set(names)]
+        remap = np.full(self.num_objects, -1, dtype=np.int64)
+        remap[keep] = np.arange(len(keep))
+        rows = np.flatnonzero(remap[self.object_index] >= 0)
+        return ContactMapData(self.points[keep], self.normals[keep], self.maps[rows],
+                              remap[self.object_index[rows]], [self.object_names[j] for j in keep],
+                              None if self.hands is None else [self.hands[r] for r in rows], self.source,
+                              None if self.poses is None else self.poses[rows])
+
+    def split_by_object(self, test_objects):
+        """(train, test) by object: test holds the objects named in `test_objects` and all their maps, train the
+        others (neither holds the other's geometry). test is None when test_objects is empty."""
+        test_objects = [str(n) for n in (test_objects or [])]
+        if not test_objects:
+            return self, None
+        test = self.select_objects(test_objects)
+        rest = [n for n in self.object_names if n not in set(test_objects)]
+        if not rest:
+            raise CVAEError(f"every object ({self.object_names}) is a test object: nothing left to train on")
+        train = self.select_objects(rest)
+        if len(train) == 0:
+            raise CVAEError(f"no contact maps left on the training objects {rest}")
+        return train, test
+
+    def pick_test_objects(self, fraction: float, seed: int = 0) -> list:
+        """round(fraction x M) object names (at least 1 when fraction > 0, at most M - 1), drawn by a seeded
+        permutation, in this data's object order."""
+        if not (0.0 <= float(fraction) < 1.0):
+            raise CVAEError(f"test fraction must be in [0, 1), got {fraction}")
+        M = self.num_objects
+        n = int(round(M * float(fraction)))
+        n = min(max(n, 1), M - 1) if fraction > 0 and M >= 2 else 0
+        chosen = set(np.random.default_rng(seed).permutation(M)[:n].tolist())
+        return [nm for j, nm in enumerate(self.object_names) if j in chosen]
 
     def split(self, val_fraction: float, seed: int = 0):
         """(train, val) by random maps (seeded). val is None when val_fraction is 0 or there is one map."""
@@ -173,6 +227,12 @@ class ContactMapData:
         if self.hands is not None:
             names, counts = np.unique(np.asarray(self.hands, dtype=str), return_counts=True)
             out["maps_per_hand"] = {str(n): int(c) for n, c in zip(names, counts)}
+            table = {}
+            for h, j in zip(self.hands, self.object_index.tolist()):
+                row = table.setdefault(h, {})
+                row[self.object_names[j]] = row.get(self.object_names[j], 0) + 1
+            out["maps_per_hand_object"] = {h: table[h] for h in sorted(table)}
+        out["has_poses"] = self.poses is not None
         return out
 
 
@@ -224,6 +284,17 @@ def _shards_direct(path: str):
     return out, manifest
 
 
+def _is_warpgrasp_dataset(path: str) -> bool:
+    """manifest.json says it is a `warpgrasp dataset` folder (read through warpgrasp.datasets, sha256-checked)."""
+    from ..datasets.format import FORMAT_NAME
+
+    try:
+        with open(os.path.join(path, "manifest.json")) as f:
+            return json.load(f).get("format") == FORMAT_NAME
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def _manifest_objects(manifest: dict) -> list:
     objs = manifest.get("objects") or []
     if isinstance(objs, dict):  # {name: {...}} (warpgrasp.datasets) or a list of {"name": ...}
@@ -239,26 +310,26 @@ def _first(arrays: dict, keys):
 
 
 def _read_dataset_dir(path: str, keep: str = "success") -> ContactMapData:
-    if os.path.isfile(os.path.join(path, "manifest.json")):
+    if _is_warpgrasp_dataset(path):
         try:
             shards, manifest = _shards_via_api(path)
         except WarpGraspError:
             raise
         except Exception:  # a layout warpgrasp.datasets does not read: fall back to the files
             shards, manifest = _shards_direct(path)
-    else:
+    else:  # another layout (module docstring): read manifest.json and the shards directly
         shards, manifest = _shards_direct(path)
 
     objects = _manifest_objects(manifest)
     names = [str(o.get("name", f"object{i}")) for i, o in enumerate(objects)]
     name_to_idx = {n: i for i, n in enumerate(names)}
     geom: dict = {}
-    maps, idx, hands = [], [], []
-    any_hand = False
+    maps, idx, hands, poses = [], [], [], []
+    any_hand = any_pose = False
     for hand, obj_name, rel, a, meta in shards:
         C = _first(a, _MAP_KEYS)
-        if C is None:
-            continue  # a shard written without contact maps
+        if C is None or np.size(C) == 0:
+            continue  # a shard written without contact maps, or one that kept no grasp
         C = np.asarray(C, dtype=np.float32).reshape(len(C), -1)
         rows = np.ones(len(C), dtype=bool)
         if keep in ("success", "valid"):
@@ -310,6 +381,12 @@ def _read_dataset_dir(path: str, keep: str = "success") -> ContactMapData:
         maps.append(C[rows])
         idx.append(I[rows])
         hands += [h for h, r in zip(H, rows) if r]
+        pose = a.get("pose")
+        if pose is not None and np.ndim(pose) == 2 and len(pose) == len(C):
+            poses.append(np.asarray(pose, dtype=np.float32)[rows])
+            any_pose = True
+        else:
+            poses.append(np.full((int(rows.sum()), 9), np.nan, dtype=np.float32))
     if not maps:
         raise CVAEError(f"{path}: no shard holds contact maps (key contact_map); generate the dataset with contact "
                         f"maps on")
@@ -336,7 +413,16 @@ def _read_dataset_dir(path: str, keep: str = "success") -> ContactMapData:
     pts = np.stack([geom[j][0] for j in used])
     nrm = np.stack([geom[j][1] for j in used])
     idx = np.array([remap[j] for j in idx.tolist()], dtype=np.int64)
-    return ContactMapData(pts, nrm, maps, idx, [names[j] for j in used], hands if any_hand else None, source=path)
+    pose_arr = None
+    if any_pose and any_hand:
+        width = max(p.shape[1] for p in poses)
+        pose_arr = np.full((len(maps), width), np.nan, dtype=np.float32)
+        r = 0
+        for p in poses:
+            pose_arr[r:r + len(p), :p.shape[1]] = p
+            r += len(p)
+    return ContactMapData(pts, nrm, maps, idx, [names[j] for j in used], hands if any_hand else None, source=path,
+                          poses=pose_arr)
 
 
 def _load_object_samples(entry: dict, num_samples: int, root: str):

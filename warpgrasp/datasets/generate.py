@@ -44,9 +44,13 @@ def _split(spec) -> list:
 
 def resolve_objects(spec, scale: float = 1.0) -> list:
     """[{name, source, file_sha256, scale}] from a directory of meshes, a comma-separated string or a list of
-    shipped names / mesh paths. Names are shipped names or file stems and must be unique."""
+    shipped names / mesh paths, or a named set (`warpgrasp.datasets.object_sets.OBJECT_SETS`, e.g. ycb-multihand).
+    Names are shipped names or file stems and must be unique."""
     from ..object_model import list_objects
+    from .object_sets import OBJECT_SETS, resolve_set
 
+    if isinstance(spec, str) and spec.strip() in OBJECT_SETS:
+        spec = resolve_set(spec.strip())
     items = _split(spec)
     if len(items) == 1 and os.path.isdir(items[0]):
         d = items[0]
@@ -120,6 +124,7 @@ def plan_tasks(hands: list, objects: list, per_object: int, task_size: int, base
 # ---------------------------------------------------------------------------------------------------------------------
 _models: dict = {}
 _file_hash: dict = {}
+_last_pair: list = [None]  # (hand, object) of the previous task in this process
 
 
 def _cached(kind, source, device, scale=1.0):
@@ -163,6 +168,12 @@ def run_task(task: dict, settings: dict, root: str, device: str | None = None) -
 
     t0 = time.perf_counter()
     device = device or settings.get("device")
+    pair = (task["hand_source"], task["object_source"], task["scale"])
+    if _last_pair[0] is not None and _last_pair[0] != pair:
+        from ..sim.scene import clear_scenes
+
+        clear_scenes()  # tasks come pair after pair: a finished pair's scenes only hold device memory
+    _last_pair[0] = pair
     hand = _cached("hand", task["hand_source"], device)
     obj = _cached("object", task["object_source"], hand.device, task["scale"])
     popt = PlanOptions(**settings["plan_options"])
@@ -220,7 +231,7 @@ def run_task(task: dict, settings: dict, root: str, device: str | None = None) -
             "num_grasps": int(task["num_grasps"]), "counts": counts, "keep": keep, "relax": bool(settings.get("relax")),
             "contact_maps": bool(settings.get("contact_maps")), "config_sha256": settings["config_sha256"],
             "hand_sha256": _sha_cached(hand.description_path), "mesh_sha256": m_hash,
-            "object_collision": rep.object_collision}
+            "object_collision": rep.object_collision, "backend": rep.backend, "protocol": rep.protocol}
     entry = write_shard(root, task, arrays, meta)
     return {"entry": entry, "seconds": time.perf_counter() - t0, "device": hand.device, "backend": rep.backend,
             "extra": {"mesh_sha256": m_hash, "samples": int(obj.surface_count)}}

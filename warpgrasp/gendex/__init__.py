@@ -6,7 +6,7 @@
 Contact maps themselves: warpgrasp.contact_maps; torch wrappers: warpgrasp.torch; CLI: `warpgrasp generate`.
 """
 
-from .fit import FIT_TERMS, fit_contact_map, random_starts
+from .fit import FIT_TERMS, fit_check_options, fit_contact_map, fit_field, random_starts
 from .options import FitOptions
 
-__all__ = ["fit_contact_map", "random_starts", "FitOptions", "FIT_TERMS"]
+__all__ = ["fit_contact_map", "random_starts", "fit_check_options", "fit_field", "FitOptions", "FIT_TERMS"]

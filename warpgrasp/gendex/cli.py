@@ -9,11 +9,12 @@ from __future__ import annotations
 import json
 import os
 
-__all__ = ["register", "cmd_generate", "load_contact_maps", "sample_maps"]
+__all__ = ["register", "cmd_generate", "load_contact_maps", "load_cvae", "sample_maps"]
 
 EXAMPLE = """examples:
-  warpgrasp generate --hand allegro --object can --model cvae.pt --num 16 --out grasps.npz
-  warpgrasp generate --hand barrett --object mug.stl --contact-map maps.npy --out grasps.npz --relax --validate
+  warpgrasp generate --hand shadow --object mug.stl --num 16 --out grasps.npz        # shipped CVAE, 16 maps x 32 starts
+  warpgrasp generate --hand allegro --object can --model cvae.pt --num 16 --out grasps.npz --validate
+  warpgrasp generate --hand barrett --object mug.stl --contact-map maps.npy --out grasps.npz --device cuda:0 --validate
 """
 
 
@@ -50,22 +51,31 @@ def load_contact_maps(path: str, obj):
     return maps, points, normals
 
 
-def sample_maps(model_path: str, obj, k: int, seed: int = 0):
-    """k contact maps [k, N] on obj's surface samples from the CVAE in warpgrasp.cvae (imported here, lazily:
-    it needs torch, an optional dependency)."""
-    import numpy as np
-
+def load_cvae(model_path: str, obj):
+    """The contact-map CVAE of warpgrasp.cvae from a checkpoint, on the torch device matching obj's Warp device
+    (imported here, lazily: it needs torch, an optional dependency)."""
     from ..errors import OptionsError
 
     if not os.path.isfile(model_path):
         raise FileNotFoundError(f"model file '{model_path}' does not exist")
     try:
-        from ..cvae import load_model, sample_contact_maps
+        from ..cvae import load_model
     except ImportError as e:  # torch missing: the message says what to install
         raise OptionsError(f"--model needs the contact-map CVAE: {e}; or pass --contact-map maps.npy to fit "
                            f"given maps instead") from None
-    torch_device = "cuda" if obj.device.startswith("cuda") else "cpu"
-    model = load_model(model_path, device=torch_device)
+    return load_model(model_path, device=obj.device if obj.device.startswith("cuda") else "cpu")
+
+
+def sample_maps(model_path: str, obj, k: int, seed: int = 0, model=None):
+    """k contact maps [k, N] on obj's surface samples from the CVAE in warpgrasp.cvae (model: one load_cvae
+    returned, else loaded from model_path)."""
+    import numpy as np
+
+    from ..errors import OptionsError
+
+    model = load_cvae(model_path, obj) if model is None else model
+    from ..cvae import sample_contact_maps  # importable now: load_cvae found torch
+
     maps = np.atleast_2d(np.asarray(sample_contact_maps(model, obj, k, seed=seed), dtype=np.float64))
     if maps.shape != (k, obj.surface_count):
         raise OptionsError(f"the CVAE returned contact maps of shape {maps.shape}; expected [{k}, {obj.surface_count}]")
@@ -77,52 +87,86 @@ def cmd_generate(args) -> int:
 
     import warpgrasp as wg
 
-    from .fit import fit_contact_map
+    from .fit import fit_check_options, fit_contact_map
     from .options import FitOptions
+    from .report import STRICT_PROTOCOL, format_report, generate_report
 
-    t0 = time.perf_counter()
+    seconds = {}
+    clock = [time.perf_counter()]
+
+    def lap(name):
+        now = time.perf_counter()
+        seconds[name] = seconds.get(name, 0.0) + now - clock[0]
+        clock[0] = now
+
+    t0 = clock[0]
     hand = wg.load_hand(args.hand, device=args.device)
     obj = wg.load_object(args.object, scale=args.scale, device=hand.device)
     points = normals = None
     if args.model is None and args.contact_map is None:
         args.model = _shipped_model()
-    if args.model is not None:
-        maps = sample_maps(args.model, obj, args.num, args.seed)
+    model = load_cvae(args.model, obj) if args.model is not None else None
+    lap("load")
+    if model is not None:
+        maps = sample_maps(args.model, obj, args.num, args.seed, model=model)
+        lap("sample")
     else:
         maps, points, normals = load_contact_maps(args.contact_map, obj)
         if args.num is not None:
             maps = maps[: args.num]
-    opt = FitOptions()
-    t1 = time.perf_counter()
+        lap("load")
+    field = None if args.field is None else args.field == "on"
+    changes = {k: v for k, v in (("threads", args.threads), ("object_field", field)) if v is not None}
+    opt = FitOptions().replace(**changes)
     grasps = fit_contact_map(hand, obj, maps, num_starts=args.starts, steps=args.steps, seed=args.seed,
                              options=opt, points=points, normals=normals, progress=args.progress)
     grasps.metadata.update({"source": args.model or args.contact_map, "hand_file": hand.description_path})
-    fit_seconds = time.perf_counter() - t1
-    report = None
-    if args.relax:
+    lap("fit")
+    relaxed = args.relax or (args.validate and not args.no_relax)
+    if relaxed:
         from ..sim import relax
 
-        grasps = relax(hand, obj, grasps)
+        # judged by the fit's own thresholds, so valid means the same before and after relaxing
+        grasps = relax(hand, obj, grasps, check_options=fit_check_options(opt))
+        lap("relax")
+    report = None
     if args.validate:
-        from ..sim import validate
+        from ..sim import SimOptions, validate
 
-        report = validate(hand, obj, grasps, progress=args.progress)
-        report_path = os.path.splitext(args.out)[0] + ".validate.json"
-        report.save_json(report_path)
-        grasps.metadata["validation"] = {"report": report_path, "success_rate": report.success_rate}
+        reports, paths = {}, {}
+        for name in (STRICT_PROTOCOL, "gendexgrasp"):
+            reports[name] = validate(hand, obj, grasps, options=SimOptions(protocol=name),
+                                     progress=f"shake test ({name})" if args.progress else False)
+            lap("validate_" + name)
+            # the strict report keeps the name it always had; the others are named after their protocol
+            paths[name] = os.path.splitext(args.out)[0] + (".validate.json" if name == STRICT_PROTOCOL
+                                                           else f".validate.{name}.json")
+            reports[name].save_json(paths[name])
+        report = generate_report(grasps, reports, seconds)
+        report["relaxed"] = relaxed
+        report["reports"] = paths
+        grasps.metadata["validation"] = report
+    grasps.metadata["seconds"] = {k: round(v, 3) for k, v in seconds.items()}
     grasps.save(args.out)
     n_valid = int(grasps.valid.sum()) if len(grasps) and grasps.valid is not None else 0
-    summary = {"hand": hand.name, "object": obj.name, "num_maps": int(len(maps)), "num_grasps": len(grasps),
-               "num_valid": n_valid, "fit_seconds": round(fit_seconds, 3),
+    S = grasps.metadata.get("num_starts", args.starts)
+    summary = {"hand": hand.name, "object": obj.name, "num_maps": int(len(maps)), "num_starts": S,
+               "num_grasps": len(grasps), "num_valid": n_valid, "relaxed": relaxed,
+               "fit_seconds": round(seconds["fit"], 3), "phases": {k: round(v, 3) for k, v in seconds.items()},
                "seconds": round(time.perf_counter() - t0, 3), "device": hand.device, "out": args.out}
     if report is not None:
-        summary["sim_success_rate"] = report.success_rate
+        summary["validation"] = {k: v for k, v in report.items() if k != "usable"}
+        summary["validation"]["protocols"] = {n: {k: v for k, v in p.items() if k != "success"}
+                                              for n, p in report["protocols"].items()}
+        summary["sim_success_rate"] = report["protocols"][STRICT_PROTOCOL]["success_rate"]
     if args.json:
         print(json.dumps(summary))
     else:
-        extra = f", sim success {report.success_rate:.0%}" if report is not None else ""
-        print(f"{hand.name} on {obj.name}: {n_valid}/{len(grasps)} valid fits of {len(maps)} contact maps in "
-              f"{fit_seconds:.1f} s{extra} -> {args.out}")
+        print(f"{hand.name} on {obj.name}: {n_valid}/{len(grasps)} valid{' after relaxing' if relaxed else ''}, "
+              f"{len(maps)} contact maps x {S} starts, fitted in {seconds['fit']:.1f} s on {hand.device} -> "
+              f"{args.out}")
+        if report is not None:
+            print(format_report(report))
     return 0
 
 
@@ -151,16 +195,27 @@ def register(subparsers) -> None:
     src.add_argument("--contact-map", dest="contact_map", default=None,
                      help="target maps instead of a model: .npy [K, N] / [N] on the object's surface samples, or "
                           ".npz with contact_map (+ points, normals)")
-    g.add_argument("--num", type=int, default=None, help="contact maps to sample (with --model, default 16) or the "
-                                                         "first N maps of --contact-map")
+    g.add_argument("--num", type=int, default=None,
+                   help="contact maps to sample (default 16) or the first N maps of --contact-map; each map is fitted "
+                        "from --starts random starts and its best start kept, so --num 16 gives 16 grasps from "
+                        "16 x 32 = 512 optimisations")
     g.add_argument("--starts", type=int, default=None, help="random starts per map (default 32)")
     g.add_argument("--steps", type=int, default=None, help="Adam steps (default 300)")
     g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--device", default=None, help="cpu or cuda (default: Warp's default device)")
+    g.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: Warp's default device); the CVAE, "
+                                                  "the fit and the simulation all run there")
+    g.add_argument("--threads", type=int, default=None,
+                   help="CPU worker threads of the fit (default: one per core; the grasps do not depend on it)")
+    g.add_argument("--field", default=None, choices=("on", "off"),
+                   help="penetration from a precomputed object field instead of BVH queries (FitOptions.object_field)")
     g.add_argument("--scale", type=float, default=1.0, help="object scale (0.001 for millimetre files)")
     g.add_argument("--relax", action="store_true", help="relax the fitted joints in simulation (warpgrasp.sim.relax)")
     g.add_argument("--validate", action="store_true",
-                   help="shake-test the grasps (warpgrasp.sim.validate); report beside --out as .validate.json")
+                   help="relax (unless --no-relax), then shake-test under both protocols (dexgraspbench, the strict "
+                        "default, and gendexgrasp) and report success, diversity, penetration and seconds per usable "
+                        "grasp; reports beside --out as .validate.json / .validate.gendexgrasp.json")
+    g.add_argument("--no-relax", dest="no_relax", action="store_true",
+                   help="with --validate: test the fits as they are")
     g.add_argument("--out", required=True, help="output .npz")
     g.add_argument("--json", action="store_true", help="print a JSON summary")
     g.add_argument("--progress", action="store_true", help="show progress bars")
@@ -170,8 +225,10 @@ def register(subparsers) -> None:
 def _cmd_generate_checked(args) -> int:
     from ..errors import OptionsError
 
-    if args.model is not None and args.num is None:
-        args.num = 16
+    if args.contact_map is None and args.num is None:
+        args.num = 16  # maps sampled from the model (given or shipped)
     if args.num is not None and args.num < 1:
         raise OptionsError(f"--num must be >= 1, got {args.num}")
+    if args.threads is not None and args.threads < 0:
+        raise OptionsError(f"--threads must be >= 0, got {args.threads}")
     return cmd_generate(args)

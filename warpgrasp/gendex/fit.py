@@ -14,6 +14,12 @@ The fit is the search engine (warpgrasp.search) with search.FIT_TERMS and the ma
 step (FK, queries, energies, backward, Adam, r6 re-orthonormalisation) runs on the device without a host round
 trip, on CUDA captured once as a graph and replayed, and starts run in chunks that fit FitOptions.memory_budget_mb
 (each chunk a whole number of maps). Grasps are target-major: grasp b fits map b // num_starts.
+
+On a CPU the chunks run in FitOptions.threads worker threads (search.run_chunks, as the planner's; the grasps are
+bit-identical for any thread count). The map's arg-mins are a grouped search (one group per link, whole links
+skipped by a bound on D; the brute force's index) started from the previous arg-min, re-found every
+FitOptions.contact_rematch_every steps; E_pen queries only hand samples near the object's box, from the object
+field when FitOptions.object_field is on.
 """
 
 from __future__ import annotations
@@ -30,16 +36,17 @@ from ..errors import OptionsError
 from ..grasps import Grasps
 from ..kernels import contact_map as ck
 from ..kinematics import check_pose
+from ..object_field import object_field
 from ..object_model import search_object
 from ..options import PlanOptions
 from ..pregrasp import pregrasp_poses, squeeze_poses
 from ..rotations import axis_angle_to_matrix, matrix_to_r6, rotation_between
-from ..search import FIT_TERMS, ContactTarget, Search, chunk_size, chunks, term_weights
+from ..search import FIT_TERMS, ContactTarget, Search, run_chunks, term_weights
 from ..seeds import palm_in_root
 from ..types import HandModel, ObjectModel
 from .options import FitOptions
 
-__all__ = ["fit_contact_map", "random_starts", "FIT_TERMS"]
+__all__ = ["fit_contact_map", "random_starts", "fit_field", "fit_check_options", "FIT_TERMS"]
 
 
 def random_starts(hand: HandModel, obj: ObjectModel, count: int, rng: np.random.Generator,
@@ -73,28 +80,53 @@ def random_starts(hand: HandModel, obj: ObjectModel, count: int, rng: np.random.
     return np.concatenate([t_root, matrix_to_r6(R_root), q], axis=1)
 
 
-def _fit_chunks(hand, obj, pts, nrm, target, pose0, S, steps, opt, progress):
-    """Run the fit in chunks of whole maps: (poses [K S, D], unweighted terms {name: [K S]}, maps [K S, N])."""
+def _fit_chunks(hand, obj, pts, nrm, target, pose0, S, steps, opt, progress, threads=None, field=None):
+    """Run the fit in chunks of whole maps, on CPU over worker threads (search.run_chunks; the result does not
+    depend on the thread count): (poses [K S, D], unweighted terms {name: [K S]}, maps [K S, N])."""
     d, N = hand.device, pts.shape[0]
     loss = ck.LOSS_L1 if opt.contact_loss == "l1" else ck.LOSS_L2
-    per_chunk = chunk_size(hand, opt, FIT_TERMS, map_points=N)
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=steps * len(pose0), desc="fitting", unit="step", unit_scale=True, leave=False)
-    poses, cmaps, terms = [], [], {t: [] for t in FIT_TERMS}
-    for a, b in chunks(len(pose0), per_chunk, multiple=S):
+
+    def one(a, b, stop):
         maps = wp.array(np.asarray(target[a // S:-(-b // S)], dtype=np.float32), dtype=float, device=d)
-        search = Search(hand, obj, pose0[a:b], opt, FIT_TERMS, target=ContactTarget(pts, nrm, maps, S, loss))
-        search.run(steps, 1, (lambda n, m=b - a: bar.update(n * m)) if bar is not None else None)
-        poses.append(search.pose.numpy().astype(np.float64))
-        for t, v in search.term_values().items():
-            terms[t].append(v)
-        cmaps.append(search.cmap.numpy().astype(np.float64))
-    if bar is not None:
-        bar.close()
-    return np.concatenate(poses), {t: np.concatenate(v) for t, v in terms.items()}, np.concatenate(cmaps)
+        search = Search(hand, obj, pose0[a:b], opt, FIT_TERMS, target=ContactTarget(pts, nrm, maps, S, loss),
+                        field=field)
+        search.run(steps, opt.contact_rematch_every, (lambda n, m=b - a: bar.update(n * m)) if bar else None, stop)
+        if stop.is_set():
+            return None
+        return search.pose.numpy().astype(np.float64), search.term_values(), search.cmap.numpy().astype(np.float64)
+
+    try:
+        parts = run_chunks(one, hand, opt, FIT_TERMS, len(pose0), threads, multiple=S, map_points=N)
+    finally:
+        if bar is not None:
+            bar.close()
+    if not parts:
+        return np.zeros((0, hand.pose_size)), {t: np.zeros(0) for t in FIT_TERMS}, np.zeros((0, N))
+    return (np.concatenate([p[0] for p in parts]), {t: np.concatenate([p[1][t] for p in parts]) for t in FIT_TERMS},
+            np.concatenate([p[2] for p in parts]))
+
+
+def fit_check_options(options: FitOptions) -> PlanOptions:
+    """The PlanOptions whose thresholds judge fitted grasps (checks.final_check / is_valid): FitOptions'
+    contact_distance, max_penetration_mm and min_contact_links, the planner's rule otherwise. Pass it to
+    warpgrasp.sim.relax as check_options so that relaxed fits are judged alike."""
+    return PlanOptions(contact_distance=options.contact_distance,
+                       max_penetration_mm=max(options.max_penetration_mm, 1e-9),
+                       min_contact_links=int(options.min_contact_links))
+
+
+def fit_field(obj: ObjectModel, options: FitOptions):
+    """The object field E_pen reads under options (FitOptions.object_field): the fine grid over obj's box grown by
+    field_band (the coarse grid, for far points the fit never queries, as small as it goes); built from the full
+    mesh once and cached on disk (warpgrasp.object_field)."""
+    band = float(options.field_band)
+    return object_field(obj, spacing=float(options.field_spacing), band=band, coarse_spacing=max(band, 0.005),
+                        reach=band)
 
 
 def _check_target(target_map, N: int) -> np.ndarray:
@@ -141,7 +173,10 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
         pose0 = check_pose(hand, start_poses, "start_poses")
         if len(pose0) != K * S:
             raise OptionsError(f"start_poses has {len(pose0)} rows; need K x num_starts = {K} x {S}")
-    pose, terms, cmap = _fit_chunks(hand, search_object(obj), pts, nrm, target, pose0, S, steps, opt, progress)
+    field = fit_field(obj, opt) if opt.object_field else None
+    t_start = time.perf_counter()
+    pose, terms, cmap = _fit_chunks(hand, search_object(obj), pts, nrm, target, pose0, S, steps, opt, progress,
+                                    field=field)
     w = term_weights(opt, FIT_TERMS)
     total = sum(w[t] * terms[t] for t in FIT_TERMS if w[t] > 0)
     terms["contact_mae"] = np.mean(np.abs(cmap - np.repeat(target, S, axis=0)), axis=1)
@@ -151,8 +186,8 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
         pick = np.arange(K) * S + np.argmin(e, axis=1)
         pose, total, target_index = pose[pick], total[pick], target_index[pick]
         terms = {k: v[pick] for k, v in terms.items()}
-    popt = PlanOptions(contact_distance=opt.contact_distance, max_penetration_mm=max(opt.max_penetration_mm, 1e-9),
-                       min_contact_links=int(opt.min_contact_links))
+    t_search = time.perf_counter()
+    popt = fit_check_options(opt)
     chk = final_check(hand, obj, pose, popt)
     terms["self_penetration_mm"] = chk["self_penetration_mm"]
     terms["opposition"] = chk["opposition"]
@@ -160,6 +195,8 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
     seconds = time.perf_counter() - t0
     meta = {"method": "gendex_fit", "object": obj.name, "object_source": obj.source, "seed": int(seed),
             "num_targets": int(K), "num_starts": S, "steps": steps, "options": opt.to_dict(),
-            "target_index": target_index.tolist(), "device": hand.device, "seconds": seconds}
+            "target_index": target_index.tolist(), "device": hand.device, "seconds": seconds,
+            "seconds_split": {"setup": t_start - t0, "search": t_search - t_start,
+                              "final_check": time.perf_counter() - t_search}}
     return Grasps(hand.name, tuple(hand.dof_names), pose, total, terms, chk["penetration_mm"], chk["contact_count"],
                   valid, pregrasp_poses(hand, pose, popt), squeeze_poses(hand, pose, popt), meta)

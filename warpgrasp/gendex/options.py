@@ -5,7 +5,8 @@ AdamGrasp.py: Adam with one learning rate 5e-3 on [t, r6, q], 300 iterations, 32
 joints initialised at lower + 0.5 * U(0, 1) * range, the palm placed ~1.2 object radii from the centre along a
 random direction facing it, E = mean |C - C_goal| + 100 * E_pen (+ a relu joint-limit term), contact map
 gamma = 2, sharpness = 10 (contact_maps.py). "ours" = chosen here on the shipped hands and objects (tuned on
-parallel_jaw / box: 16 random starts, 300 steps).
+parallel_jaw / box: 16 random starts, 300 steps); the speed settings (contact_rematch_every, object_field, threads)
+were measured on Shadow and YCB objects not used for tuning (issue 18).
 """
 
 from __future__ import annotations
@@ -49,18 +50,41 @@ class FitOptions(Options):
     contact_distance: float = 0.005  # m
     max_penetration_mm: float = 1.0
     min_contact_links: int = 2
+    # contact-map arg-mins (the hand point nearest each object point, constant in the gradient) re-found every
+    # this many steps; in between the map is evaluated at the same hand points as they move (code: every step; ours:
+    # 10, as DiPGrasp re-matches: steps 2.6-5x cheaper on CPU than every step, at the same fraction of valid starts
+    # on three YCB objects, bench/results/generate-shadow-cpu-2026-12-16.json, sections "fit_steps" and "quality")
+    contact_rematch_every: int = 10
     # batching: starts run in chunks of at most this much working memory (a multiple of the starts per map)
     memory_budget_mb: float = 1024.0
+    threads: int = 0  # CPU worker threads over chunks of whole maps (0: one per core); same result for any count
+    # object field (warpgrasp.object_field, cached on disk): E_pen's hand -> object depths read a signed-distance grid
+    # of the full mesh instead of BVH queries of the decimated search mesh (the final check stays on the full mesh).
+    # E_pen only queries hand samples within penetration_margin of the object's box, so one fine grid over the box
+    # grown by field_band covers them (ours: steps 1.4-2x cheaper on the open YCB mug, whose BVH signs by winding
+    # number, section "fit_steps" of the result file above; built in ~3 s on 2 cores the first time)
+    object_field: bool = True
+    field_spacing: float = 0.0015  # m (the planner's: distance error p99 0.26 mm on the YCB soup can)
+    field_band: float = 0.005  # m past the bounding box (> penetration_margin)
 
     def __post_init__(self):
-        check_numbers(self, skip=("contact_loss", "joint_init"), allow_bool=False)
+        check_numbers(self, skip=("contact_loss", "joint_init", "object_field"), allow_bool=False)
+        if not isinstance(self.object_field, bool):
+            raise OptionsError(f"FitOptions.object_field must be True or False, got {self.object_field!r}")
         if self.contact_loss not in ("l1", "l2"):
             raise OptionsError(f"FitOptions.contact_loss must be 'l1' or 'l2', got {self.contact_loss!r}")
         if self.joint_init not in ("random", "open"):
             raise OptionsError(f"FitOptions.joint_init must be 'random' or 'open', got {self.joint_init!r}")
         check_positive(self, ["steps", "lr_translation", "lr_rotation", "lr_joint", "num_starts", "grad_clip",
                               "penetration_object_points", "start_distance_scale", "contact_distance",
-                              "memory_budget_mb"])
+                              "memory_budget_mb", "contact_rematch_every", "field_spacing", "field_band"])
+        if self.field_band <= self.penetration_margin:
+            raise OptionsError(f"FitOptions.field_band ({self.field_band} m) must exceed penetration_margin "
+                               f"({self.penetration_margin} m): the field must cover every sample E_pen queries")
+        for name in ("threads", "contact_rematch_every"):
+            value = getattr(self, name)
+            if value < 0 or value != int(value):
+                raise OptionsError(f"FitOptions.{name} must be a whole number >= 0, got {value}")
         check_nonnegative(self, ["weight_contact", "weight_penetration", "weight_joint_limit", "weight_self_collision",
                                  "penetration_margin", "max_penetration_mm", "min_contact_links"])
         check_within(self, ["joint_margin_fraction", "joint_init_scale"])

@@ -14,7 +14,9 @@ tolerance), and the mujoco_warp backend puts the same MjModel on the device (`mu
 `worlds` worlds of data, so both backends step one model.
 
 Object collision: MuJoCo collides a mesh geom as its convex hull, so (nearly) convex objects use their hull, other
-objects a V-HACD convex decomposition (trimesh + vhacdx, cached per object). Mass, centre of mass and inertia come
+objects a V-HACD convex decomposition (trimesh + vhacdx, 2-3 s per YCB object), cached in memory and on disk
+(`parts_cache_dir()`: $WARPGRASP_PARTS_CACHE, else ~/.cache/warpgrasp/parts; one .npz per mesh and decomposition
+setting, written atomically, so a dataset over many objects decomposes each once per machine). Mass, centre of mass and inertia come
 from the ObjectModel, scaled to SimOptions.object_mass (or object_density), never from the collision parts.
 """
 
@@ -32,7 +34,7 @@ from ..errors import GraspFileError, OptionsError
 from ..grasps import Grasps
 from .options import SimOptions
 
-__all__ = ["Scene", "get_scene", "clear_cache", "object_collision_parts", "object_inertials", "grasp_poses",
+__all__ = ["Scene", "get_scene", "clear_cache", "clear_scenes", "object_collision_parts", "parts_cache_dir", "object_inertials", "grasp_poses",
            "resolve_backend", "mat_to_quat_wxyz"]
 
 
@@ -111,14 +113,71 @@ def _nearly_convex(obj, mesh, tolerance: float) -> bool:
     return bool(np.max(depth) <= tolerance)
 
 
+PARTS_FORMAT = 1  # bump when the parts' computation changes: old cache files are then never read
+
+
+def parts_cache_dir() -> str:
+    """Where collision parts are cached on disk: $WARPGRASP_PARTS_CACHE, else ~/.cache/warpgrasp/parts."""
+    return os.fspath(os.environ.get("WARPGRASP_PARTS_CACHE")
+                     or os.path.join(os.path.expanduser("~"), ".cache", "warpgrasp", "parts"))
+
+
+def _parts_file(key: tuple) -> str:
+    name = hashlib.sha1(f"parts-{PARTS_FORMAT}|{'|'.join(map(str, key))}".encode()).hexdigest()
+    return os.path.join(parts_cache_dir(), name + ".npz")
+
+
+def _read_parts(path: str):
+    """(parts, description) from a cache file, or None when it is missing or unreadable (then it is rebuilt)."""
+    if not os.path.isfile(path):
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            V, F, nv, nf = z["vertices"], z["faces"], z["vertex_counts"], z["face_counts"]
+            what = str(z["description"])
+        ov, of = np.concatenate([[0], np.cumsum(nv)]), np.concatenate([[0], np.cumsum(nf)])
+        return [(V[ov[i]:ov[i + 1]].astype(np.float64), F[of[i]:of[i + 1]].astype(np.int64))
+                for i in range(len(nv))], what
+    except Exception:  # noqa: BLE001 (a corrupt cache file is recomputed, never trusted)
+        return None
+
+
+def _write_parts(path: str, parts, what: str) -> None:
+    from ..io import atomic_write
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, vertices=np.concatenate([v for v, _ in parts]), faces=np.concatenate([f for _, f in parts]),
+                     vertex_counts=np.array([len(v) for v, _ in parts]),
+                     face_counts=np.array([len(f) for _, f in parts]), description=np.array(what))
+    try:
+        atomic_write(path, write)
+    except OSError as e:  # a read-only home must not stop a validation
+        warnings.warn(f"could not cache collision parts in {path} ({e})")
+
+
 def object_collision_parts(obj, opt: SimOptions):
     """(parts [(V, F), ...], description) of the object's collision geometry in the object frame (cached)."""
-    import trimesh
-
-    key = (_object_key(obj), opt.collision, opt.decomposition_max_parts, opt.decomposition_resolution)
+    key = (_object_key(obj), opt.collision, opt.decomposition_max_parts, opt.decomposition_resolution,
+           opt.convex_tolerance)
     if key in _parts_cache:
         _parts_cache.move_to_end(key)
         return _parts_cache[key]
+    path = _parts_file(key)
+    found = _read_parts(path)
+    if found is None:
+        found = _compute_parts(obj, opt)
+        if "failed" not in found[1]:  # a fallback is not cached: a later run with vhacdx decomposes
+            _write_parts(path, *found)
+    _parts_cache[key] = found
+    while len(_parts_cache) > _PARTS_CACHE_SIZE:
+        _parts_cache.popitem(last=False)
+    return found
+
+
+def _compute_parts(obj, opt: SimOptions):
+    import trimesh
+
     mesh = trimesh.Trimesh(np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces, dtype=np.int64),
                            process=False)
     convex = (not obj.is_cloud) and _nearly_convex(obj, mesh, opt.convex_tolerance)
@@ -147,9 +206,6 @@ def object_collision_parts(obj, opt: SimOptions):
         hull = mesh.convex_hull
         parts = [(np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int64))]
         what = "convex hull" if (convex or mode == "hull") else "convex hull (decomposition failed)"
-    _parts_cache[key] = (parts, what)
-    while len(_parts_cache) > _PARTS_CACHE_SIZE:
-        _parts_cache.popitem(last=False)
     return parts, what
 
 
@@ -509,5 +565,15 @@ def get_scene(hand, obj, opt: SimOptions, backend: str, device: str, relax: bool
 
 def clear_cache() -> None:
     """Forget the compiled scenes and convex decompositions."""
-    _scene_cache.clear()
+    clear_scenes()
     _parts_cache.clear()
+
+
+def clear_scenes() -> None:
+    """Forget the compiled scenes (their device buffers are freed once nothing else holds them); the convex
+    decompositions stay cached."""
+    import gc
+
+    with _scene_lock:
+        _scene_cache.clear()
+    gc.collect()

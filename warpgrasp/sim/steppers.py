@@ -130,9 +130,18 @@ class WarpStepper:
                 self.d.contact.dist.numpy()[:n])
 
 
+STEPPERS_PER_SCENE = 2  # world counts kept per scene: each holds its worlds' contact and constraint buffers (up
+# to ~2 GB for a 22-joint hand at 3,072 worlds); a dataset over many objects and batch sizes ran an H100 out of
+# memory when every count stayed alive
+
+
 def warp_stepper(scene, worlds: int) -> WarpStepper:
-    """The scene's stepper of `worlds` worlds (made on first use, kept on the scene)."""
-    s = scene.steppers.get(int(worlds))
+    """The scene's stepper of `worlds` worlds (made on first use; the scene keeps its STEPPERS_PER_SCENE latest)."""
+    worlds = int(worlds)
+    s = scene.steppers.pop(worlds, None)
     if s is None:
-        s = scene.steppers[int(worlds)] = WarpStepper(scene, worlds)
+        while len(scene.steppers) >= STEPPERS_PER_SCENE:
+            scene.steppers.pop(next(iter(scene.steppers)))  # the least recently used (dicts keep insertion order)
+        s = WarpStepper(scene, worlds)
+    scene.steppers[worlds] = s  # (re)inserted last = most recently used
     return s
