@@ -23,6 +23,11 @@ EXAMPLE = """examples:
   warpgrasp train-cvae --data dataset/ --out cvae.pt --device cuda:0 --batch 64
 """
 
+CARD_EXAMPLE = """examples:
+  warpgrasp cvae-card --model contact_cvae.pt --data dataset/ --out DATA_CARD.md
+  warpgrasp cvae-card --model contact_cvae.pt --data maps.npz --out DATA_CARD.md --json
+"""
+
 EVAL_EXAMPLE = """examples:
   warpgrasp eval-cvae --model contact_cvae.pt --data dataset/                  # the checkpoint's test objects
   warpgrasp eval-cvae --model contact_cvae.pt --data dataset/ --objects 014_lemon --k 16 --out eval.json
@@ -190,8 +195,11 @@ def cmd_cvae_card(args) -> int:
         from warpgrasp.cvae.card import write_card
     except ImportError as e:
         raise WarpGraspError(str(e)) from e
-    write_card(args.model, args.data, args.out, check_data=not args.no_check)
-    print(f"wrote {args.out}")
+    text = write_card(args.model, args.data, args.out, check_data=not args.no_check)
+    if args.json:
+        print(json.dumps({"out": args.out, "model": args.model, "data": args.data, "characters": len(text)}))
+    else:
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -267,13 +275,15 @@ def register(subparsers) -> None:
     v.add_argument("--json", action="store_true", help="print the JSON report")
     v.set_defaults(func=cmd_eval_cvae)
 
-    c = subparsers.add_parser("cvae-card", help="write the data card of a trained contact-map CVAE")
+    c = subparsers.add_parser("cvae-card", help="write the data card of a trained contact-map CVAE",
+                              epilog=CARD_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
     c.add_argument("--model", required=True, help="checkpoint (.pt) from train-cvae")
     c.add_argument("--data", required=True,
                    help="the data it was trained on, as train-cvae --data (a folder, a pack, or several)")
     c.add_argument("--out", required=True, help="markdown file to write, e.g. DATA_CARD.md")
     c.add_argument("--no-check", action="store_true", help="skip checking the data against the checkpoint's "
                                                            "fingerprint (reads every map)")
+    c.add_argument("--json", action="store_true", help="print what was written as one JSON line")
     c.set_defaults(func=cmd_cvae_card)
 
 
