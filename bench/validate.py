@@ -154,7 +154,10 @@ def main(argv=None) -> int:
                                 "check every 0.1 s": dict(check_interval=0.1),
                                 f"dt {opt.dt / 2 * 1e3:g} ms (finer)": dict(dt=opt.dt / 2),
                                 "decomposition <= 8 parts": dict(decomposition_max_parts=8),
-                                "no early exit": dict(early_exit=False)}
+                                "no early exit": dict(early_exit=False),
+                                "check every 0.2 s (DGB's interval)": dict(check_interval=0.2),
+                                f"push_time {opt.push_time / 2:g} s + check 0.2 s": dict(push_time=opt.push_time / 2,
+                                                                                         check_interval=0.2)}
                     for name, change in variants.items():
                         r, sec = timed(hand, obj, g, device, opt.replace(**change))
                         levers.append({"hand": hand_name, "object": obj.name, "protocol": protocol, "lever": name,

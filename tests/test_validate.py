@@ -162,6 +162,12 @@ def test_cli_validate_end_to_end(jaw, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "1/2 grasps hold" in out and "gendexgrasp" in out
     assert json.loads(open(report_file).read())["protocol"] == "gendexgrasp"
+    # --push-time shortens every push window; the same firm grasp still holds, the report records the window
+    args = p.parse_args(["validate", "--hand", "parallel_jaw", "--object", "cube", "--grasps", grasp_file,
+                         "--report", report_file, "--push-time", "1.0"])
+    assert args.func(args) == 0
+    d = json.loads(open(report_file).read())
+    assert d["options"]["push_time"] == 1.0 and [g["success"] for g in d["grasps"]] == [True, False]
 
 
 @pytest.mark.skipif(not (os.environ.get("WARPGRASP_SLOW") or __import__("warp").get_cuda_device_count() > 0),

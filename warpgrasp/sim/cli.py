@@ -27,6 +27,8 @@ def cmd_validate(args) -> int:
     kw = {"protocol": args.protocol}
     if args.backend is not None:
         kw["backend"] = args.backend
+    if args.push_time is not None:
+        kw["push_time"] = args.push_time
     opt = SimOptions(**kw)
     report = validate(hand, obj, grasps, device=device, options=opt, progress=args.progress)
     report.save_json(args.report)
@@ -52,6 +54,9 @@ def register(subparsers) -> None:
     v.add_argument("--protocol", default=DEFAULT_PROTOCOL, choices=sorted(PROTOCOLS),
                    help="shake test: " + "; ".join(f"{n}: {describe(n)}" for n in sorted(PROTOCOLS))
                    + f" (default {DEFAULT_PROTOCOL})")
+    v.add_argument("--push-time", type=float, default=None,
+                   help="seconds per push direction (default: the protocol's, 2 s for dexgraspbench); 1 s agreed "
+                        "with the 2 s verdicts on 158 of 160 Allegro grasps (README, shake-test levers)")
     v.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     v.add_argument("--progress", action="store_true", help="show a progress bar")
     v.set_defaults(func=cmd_validate)
