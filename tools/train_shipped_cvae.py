@@ -1,4 +1,5 @@
-"""Make the shipped contact-map CVAE: warpgrasp/cvae/weights/contact_cvae.pt and its DATA_CARD.md.
+"""The CPU recipe of a small contact-map CVAE (the shipped model before issue 18; the shipped model is now made on a
+GPU by tools/make_multihand_dataset.py + `warpgrasp train-cvae`, see warpgrasp/cvae/weights/DATA_CARD.md).
 
     python tools/train_shipped_cvae.py generate --out build/cvae_data            # (a) contact-map dataset
     python tools/train_shipped_cvae.py train --data build/cvae_data              # (b) train, export, data card
@@ -37,7 +38,7 @@ HELDOUT_OBJECTS = ["ycb:005_tomato_soup_can", "ycb:014_lemon", "ycb:056_tennis_b
 PER_OBJECT = 24
 DATA_SEED = 0
 MAX_WEIGHTS_BYTES = 5 * 1024 * 1024
-WEIGHTS_DIR = os.path.join(ROOT, "warpgrasp", "cvae", "weights")
+WEIGHTS_DIR = os.path.join(ROOT, "build", "cvae_small")  # not the shipped weights: --weights-dir to replace them
 # network sizes (ContactCVAEConfig fields); "default" is the module's 243k-parameter network, "small" a ~3.5x
 # cheaper one (per-point work) for CPU training on ~1k maps
 MODEL_SIZES = {
