@@ -19,7 +19,8 @@ import os
 import time
 import warnings
 
-from generate import DEFAULT_OUT, ycb_path
+from common import object_path
+from generate import DEFAULT_OUT
 
 
 def main(argv=None) -> int:
@@ -43,7 +44,7 @@ def main(argv=None) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         hand = wg.load_hand(a.hand, device="cpu")
-        obj = wg.load_object(ycb_path(a.object), device="cpu")
+        obj = wg.load_object(object_path(a.object), device="cpu")
     K = a.maps
     maps = np.asarray(sample_contact_maps(load_model(a.model or SHIPPED_WEIGHTS, device="cpu"), obj, K, seed=0))
     fit_contact_map(hand, obj, maps[:1], num_starts=2, steps=2, seed=0)  # warm-up: kernels, object field

@@ -16,7 +16,8 @@ import os
 import time
 import warnings
 
-from generate import DEFAULT_OUT, ycb_path
+from common import object_path
+from generate import DEFAULT_OUT
 
 SETS = {
     "exact (every-step arg-min, BVH)": {"contact_rematch_every": 1, "object_field": False},
@@ -48,7 +49,7 @@ def main(argv=None) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         hand = wg.load_hand(a.hand, device="cpu")
-        obj = wg.load_object(ycb_path(a.object), device="cpu")
+        obj = wg.load_object(object_path(a.object), device="cpu")
     maps = np.asarray(sample_contact_maps(load_model(SHIPPED_WEIGHTS, device="cpu"), obj, 1, seed=0))
     stages = {s: fit_contact_map(hand, obj, maps, steps=s, seed=0, return_all=True).pose for s in (0, 50, 150)}
     target = ContactTarget(obj.surface_points, obj.surface_normals,

@@ -197,6 +197,8 @@ def main(argv=None) -> int:
         raise SystemExit(f"{seen} are in the CVAE's training objects; pass held-out objects (or --allow-seen)")
     hands = [h for h in a.hands.split(",") if h]
     sim_opts = {name: SimOptions(protocol=name, backend=a.sim_backend) for name in PROTOCOLS}
+    info_machine = machine(a.device)
+    label = info_machine.get("gpu", "CPU")  # the rows' note
     t_all = time.perf_counter()
     pairs = []
     with warnings.catch_warnings():
@@ -211,9 +213,9 @@ def main(argv=None) -> int:
                           f"{r['success_gendex']} (gendexgrasp), {r['seconds']:.1f} s", file=sys.stderr, flush=True)
                 pairs.extend(rs)
                 if not a.no_save:  # after every pair, so a run stopped early keeps what it measured
-                    save("gendex_eval", a.device, {"machine": machine(a.device), "partial": True, "pairs": pairs,
-                                                   "rows": summarise(pairs, trained_hands, a.device)})
-    rows = summarise(pairs, trained_hands, machine(a.device).get("gpu", "CPU"))
+                    save("gendex_eval", a.device, {"machine": info_machine, "partial": True, "pairs": pairs,
+                                                   "rows": summarise(pairs, trained_hands, label)})
+    rows = summarise(pairs, trained_hands, label)
     table = markdown(rows + PAPER_ROWS, COLUMNS)
     settings = {"objects": objects, "hands": hands, "k": a.k, "starts": a.starts, "steps": a.steps,
                 "baseline_num": a.baseline_num, "relax": not a.no_relax, "seed": a.seed, "device": a.device,
@@ -226,7 +228,7 @@ def main(argv=None) -> int:
           f"{time.perf_counter() - t_all:.0f} s total\n")
     print(table)
     if not a.no_save:
-        path = save("gendex_eval", a.device, {"machine": machine(a.device), "settings": settings, "rows": rows,
+        path = save("gendex_eval", a.device, {"machine": info_machine, "settings": settings, "rows": rows,
                                               "paper_rows": PAPER_ROWS, "pairs": pairs, "table": table,
                                               "seconds": time.perf_counter() - t_all})
         print(f"saved {path}")

@@ -9,7 +9,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from test_cvae import _maps, _objects, _write_dataset  # noqa: E402
+from test_cvae import _maps, _objects, _write_dataset, one_thread  # noqa: E402,F401 (one_thread: autouse)
 
 from warpgrasp.cvae import (ContactCVAEConfig, ContactMapData, CVAEError, KLSchedule, TrainOptions,  # noqa: E402
                             cvae_loss, evaluate_model, kl_term, read_checkpoint, sample_contact_maps, train)
@@ -19,14 +19,6 @@ from warpgrasp.cvae.model import kl_divergence  # noqa: E402
 N = 256
 TINY = dict(latent_dim=4, point_layers=[16, 16], global_layers=[16, 32], posterior_layers=[16, 32],
             decoder_layers=[32, 16])
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 @pytest.fixture(scope="module")
