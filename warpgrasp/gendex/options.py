@@ -50,6 +50,11 @@ class FitOptions(Options):
     contact_distance: float = 0.005  # m
     max_penetration_mm: float = 1.0
     min_contact_links: int = 2
+    # finishing: each finger of the best start closes until it touches the object (warpgrasp.squeeze, the planner's
+    # last step; 0 = off, the paper's pipeline). ours, measured on 3 hands x 3 selection objects (not trained on, not
+    # the test objects; bench/results/gendex-finish-cpu-2026-12-16.json): strict shake-test success of the relaxed
+    # fits 16% -> 46% (the same fits, 144 grasps), GenDexGrasp's test 62% -> 90%
+    squeeze_refine_steps: int = 8
     # contact-map arg-mins (the hand point nearest each object point, constant in the gradient) re-found every
     # this many steps; in between the map is evaluated at the same hand points as they move (code: every step; ours:
     # 10, as DiPGrasp re-matches: steps 2.6-5x cheaper on CPU than every step, at the same fraction of valid starts

@@ -1,0 +1,151 @@
+"""GenDexGrasp's finishing steps, measured: which pregrasp and squeeze the fitted grasps get before the shake test.
+
+    python bench/gendex_finish.py --hands barrett allegro shadow --objects 005_tomato_soup_can 014_lemon 061_foam_brick
+
+Per (hand, object): the shipped CVAE samples --num maps, fit_contact_map fits each (--starts x --steps) with its
+finishing squeeze off (FitOptions.squeeze_refine_steps=0: the paper's fit), then the same fitted poses are finished
+in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
+- "relax": warpgrasp.sim.relax only (pregrasp chosen by checks.choose_pregrasps for the relaxed joints);
+- "squeeze, relax": warpgrasp.squeeze.squeeze_refine on the fitted poses (the planner's last step), then relax:
+  what fit_contact_map (default FitOptions) + relax gives;
+- "relax, squeeze": relax, then squeeze_refine and the planner's checks.
+Each row: success per protocol, valid (the fit's rule after finishing), usable (valid and held under the strict
+protocol), failures, penetration. Writes bench/results/<--out>-cpu-<date>.json after every pair.
+
+bench/results/gendex-finish-cpu-2026-12-16.json was measured with the code before these finishing steps were
+defaults (commit d52a697), where its variants were: "fit pregrasp" (relax; the back-off pregrasp the fit gave),
+"chosen pregrasp" (relax, then choose_pregrasps), "squeeze, relax" and "relax, squeeze".
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import warnings
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.path.insert(0, os.path.dirname(HERE))
+
+from common import machine, markdown, object_path, save  # noqa: E402
+
+SELECTION_OBJECTS = ["005_tomato_soup_can", "014_lemon", "061_foam_brick"]  # the CVAE's selection objects: not
+# trained on and not the held-out test objects (warpgrasp.datasets.object_sets.YCB_MULTIHAND_TEST)
+VARIANTS = ("relax", "squeeze, relax", "relax, squeeze")
+
+
+def finish(hand, obj, fitted, variant, popt):
+    """Grasps of the fitted poses finished as `variant` (module docstring)."""
+    import warpgrasp as wg
+    from warpgrasp.checks import assemble_grasps
+    from warpgrasp.sim import relax
+    from warpgrasp.squeeze import squeeze_refine
+
+    g = fitted
+    if variant == "squeeze, relax":
+        pose = squeeze_refine(hand, obj, g.pose, popt)
+        g = wg.Grasps(g.hand_name, g.dof_names, pose, pregrasp=g.pregrasp, squeeze=g.squeeze)
+    g = relax(hand, obj, g, check_options=popt)
+    if variant == "relax, squeeze":
+        return assemble_grasps(hand, obj, squeeze_refine(hand, obj, g.pose, popt), popt)
+    return g
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow"])
+    p.add_argument("--objects", nargs="+", default=SELECTION_OBJECTS)
+    p.add_argument("--num", type=int, default=16, help="contact maps (= fitted grasps) per pair")
+    p.add_argument("--starts", type=int, default=32)
+    p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="gendex-finish")
+    args = p.parse_args(argv)
+
+    import numpy as np
+    import warp as wp
+
+    wp.config.quiet = True
+    import warpgrasp as wg
+    from warpgrasp.cvae import SHIPPED_WEIGHTS, load_model, sample_contact_maps
+    from warpgrasp.gendex import FitOptions, fit_contact_map
+    from warpgrasp.gendex.fit import fit_check_options
+    from warpgrasp.sim import SimOptions, validate
+
+    info = machine("cpu")
+    model = load_model(SHIPPED_WEIGHTS, device="cpu")
+    opt = FitOptions(squeeze_refine_steps=0)  # the fit alone; the variants finish it
+    popt = fit_check_options(FitOptions())
+    rows = []
+    for hand_name in args.hands:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            hand = wg.load_hand(hand_name)
+        for obj_name in args.objects:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                obj = wg.load_object(object_path(obj_name))
+            t = time.perf_counter()
+            maps = np.asarray(sample_contact_maps(model, obj, args.num, seed=args.seed), dtype=np.float64)
+            fitted = fit_contact_map(hand, obj, maps, num_starts=args.starts, steps=args.steps, seed=args.seed,
+                                     options=opt)
+            fit_s = time.perf_counter() - t
+            print(f"{hand_name} / {obj.name}: {len(fitted)} fitted in {fit_s:.0f} s", file=sys.stderr)
+            for variant in args.variants:
+                t = time.perf_counter()
+                g = finish(hand, obj, fitted, variant, popt)
+                finish_s = time.perf_counter() - t
+                rep = {name: validate(hand, obj, g, device="cpu", options=SimOptions(protocol=name))
+                       for name in ("dexgraspbench", "gendexgrasp")}
+                strict = rep["dexgraspbench"]
+                valid = np.asarray(g.valid, bool)
+                rows.append({"hand": hand_name, "object": obj.name, "variant": variant, "grasps": len(g),
+                             "strict": strict.success_rate, "gendex": rep["gendexgrasp"].success_rate,
+                             "valid": float(valid.mean()), "usable": float(np.mean(valid & strict.success)),
+                             "failures_strict": strict.failure_counts(),
+                             "failures_gendex": rep["gendexgrasp"].failure_counts(),
+                             "diversity_rad_strict_held": strict.diversity_rad,
+                             "sim_max_penetration_mm": strict.max_penetration_mm,
+                             "check_max_penetration_mm": float(np.max(g.penetration_mm)),
+                             "fit_seconds": fit_s, "finish_seconds": finish_s})
+                r = rows[-1]
+                print(f"  {variant}: strict {100 * r['strict']:.0f}%, gendex {100 * r['gendex']:.0f}%, valid "
+                      f"{100 * r['valid']:.0f}%, usable {100 * r['usable']:.0f}% {r['failures_strict']}",
+                      file=sys.stderr)
+            path = write(args, info, rows)
+    summary = []
+    for variant in args.variants:
+        sel = [r for r in rows if r["variant"] == variant]
+        if sel:
+            summary.append({"variant": variant, "pairs": len(sel),
+                            **{k: float(np.mean([r[k] for r in sel])) for k in ("strict", "gendex", "valid", "usable")}})
+    print(markdown(rows, ["hand", "object", "variant", "strict", "gendex", "valid", "usable"]))
+    print(markdown(summary, ["variant", "pairs", "strict", "gendex", "valid", "usable"]))
+    path = write(args, info, rows, summary)
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def write(args, info, rows, summary=None) -> str:
+    payload = {"benchmark": "gendex_finish", "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": info,
+               "args": vars(args), "rows": rows, "summary": summary or [],
+               "note": "same fitted poses per pair, finished four ways; success = shake-test verdicts (MuJoCo C); "
+                       "usable = valid after finishing and held under dexgraspbench", "commit": commit()}
+    return save(args.out, "cpu", payload)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
