@@ -5,7 +5,7 @@
 Per (hand, object): the shipped CVAE samples --num maps, fit_contact_map fits each (--starts x --steps) with its
 finishing squeeze off (FitOptions.squeeze_refine_steps=0: the paper's fit), then the same fitted poses are finished
 in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
-- "relax": warpgrasp.sim.relax only (pregrasp chosen by checks.choose_pregrasps for the relaxed joints);
+- "relax": warpgrasp.sim.relax only (the paper's pipeline: the fit, then the physics relaxation);
 - "squeeze, relax": warpgrasp.squeeze.squeeze_refine on the fitted poses (the planner's last step), then relax:
   what fit_contact_map (default FitOptions) + relax gives;
 - "relax, squeeze": relax, then squeeze_refine and the planner's checks.

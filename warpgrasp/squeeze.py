@@ -2,8 +2,7 @@
 
 The local search ends with fingers that hover a few millimetres off the surface (the barriers keep them out), and
 a contact counts only within PlanOptions.contact_distance (1 mm). Per finger (HandModel.link_finger), one finger at a
-time (coupled fingers as one group), its closing joints (pregrasp.closing_joints: not a spread or abduction) move
-toward the closed pose along a line of `squeeze_refine_steps` fractions up to
+time (coupled fingers as one group), its joints move toward the closed pose along a line of `squeeze_refine_steps` fractions up to
 `squeeze_refine_reach`; the finger stops at the first fraction where it touches the object, provided the grasp's
 penetration stays within max(its penetration before, squeeze_refine_penetration_mm); a finger that touches
 nothing along the line stays where it was. Poses are evaluated in batches with checks.measure (no gradients).
@@ -14,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from .checks import measure
-from .pregrasp import closing_joints
 from .types import HandModel, ObjectModel
 
 __all__ = ["finger_dofs", "squeeze_refine"]
@@ -57,11 +55,10 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
     pose = np.array(pose, dtype=np.float64)
     if steps <= 0 or len(pose) == 0:
         return pose
+    B = len(pose)
     fractions = np.linspace(0.0, opt.squeeze_refine_reach, steps + 1)[1:]
     chk_opt = opt.replace(wrench_sweeps=1)  # penetration and contacts only: the wrench score is not read here
-    closing = closing_joints(hand)
     for bit, dofs in finger_dofs(hand):
-        dofs = dofs[closing[dofs]]
         if len(dofs) == 0:
             continue
         base = measure(hand, obj, pose, chk_opt)

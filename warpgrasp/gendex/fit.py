@@ -29,7 +29,7 @@ import time
 import numpy as np
 import warp as wp
 
-from ..checks import choose_pregrasps, final_check, is_valid
+from ..checks import final_check, is_valid
 from ..contact_maps import object_points
 from ..devices import check_same_device
 from ..errors import OptionsError
@@ -39,7 +39,7 @@ from ..kinematics import check_pose
 from ..object_field import object_field
 from ..object_model import search_object
 from ..options import PlanOptions
-from ..pregrasp import squeeze_poses
+from ..pregrasp import pregrasp_poses, squeeze_poses
 from ..rotations import axis_angle_to_matrix, matrix_to_r6, rotation_between
 from ..search import FIT_TERMS, ContactTarget, Search, run_chunks, term_weights
 from ..seeds import palm_in_root
@@ -154,10 +154,9 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
     points / normals: the object points [N, 3] the maps are defined on (default: obj's surface samples).
     start_poses: [K x S, 9 + dof] starts instead of random_starts (target-major). Grasps.terms: contact_error,
     penetration, joint_limit, self_collision (unweighted), contact_mae (mean |C - C_target|),
-    self_penetration_mm, approach_penetration_mm; penetration_mm / contact_count / valid from checks.final_check on
-    the full mesh. Each kept grasp is finished as a planned one: its fingers closed onto the object
-    (warpgrasp.squeeze, FitOptions.squeeze_refine_steps; energy and terms stay those of the fitted pose), its
-    pregrasp chosen by checks.choose_pregrasps and its squeeze pose by pregrasp.squeeze_poses.
+    self_penetration_mm; penetration_mm / contact_count / valid from checks.final_check on the full mesh. Each kept
+    grasp ends as a planned one does: its fingers closed onto the object (warpgrasp.squeeze,
+    FitOptions.squeeze_refine_steps; energy and terms stay those of the fitted pose).
     """
     opt = options or FitOptions()
     if not isinstance(opt, FitOptions):
@@ -195,8 +194,6 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
     popt = fit_check_options(opt)
     pose = squeeze_refine(hand, obj, pose, popt)  # close each finger onto the object (FitOptions.squeeze_refine_steps)
     chk = final_check(hand, obj, pose, popt)
-    pregrasp, chk["approach_penetration_mm"] = choose_pregrasps(hand, obj, pose, popt)  # as the planner's
-    terms["approach_penetration_mm"] = chk["approach_penetration_mm"]
     terms["self_penetration_mm"] = chk["self_penetration_mm"]
     terms["opposition"] = chk["opposition"]
     valid = is_valid(chk, popt)  # the planner's rule, so fitted and planned grasps are judged alike
@@ -207,4 +204,4 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
             "seconds_split": {"setup": t_start - t0, "search": t_search - t_start,
                               "final_check": time.perf_counter() - t_search}}
     return Grasps(hand.name, tuple(hand.dof_names), pose, total, terms, chk["penetration_mm"], chk["contact_count"],
-                  valid, pregrasp, squeeze_poses(hand, pose, popt), meta)
+                  valid, pregrasp_poses(hand, pose, popt), squeeze_poses(hand, pose, popt), meta)

@@ -17,11 +17,10 @@ import time
 
 import numpy as np
 
-from ..checks import choose_pregrasps, final_check, is_valid
+from ..checks import final_check, is_valid
 from ..errors import OptionsError
 from ..grasps import Grasps
 from ..options import PlanOptions
-from ..pregrasp import squeeze_poses
 from ..search import evaluate_energy
 from .options import SimOptions
 from .scene import get_scene, grasp_poses, resolve_backend
@@ -121,9 +120,9 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
     if None) - pass the options the grasps were planned with. Returns a new Grasps with the settled joints,
     penetration_mm / contact_count / valid / terms["self_penetration_mm", "opposition"] from
     warpgrasp.checks.final_check and is_valid, energy and terms from warpgrasp.search.evaluate_energy (check_options'
-    weights), pregrasp / squeeze recomputed when the input had them, as the planner makes them
-    (checks.choose_pregrasps, whose approach penetration then counts in `valid`; pregrasp.squeeze_poses), and
-    metadata["relax"].
+    weights), pregrasp / squeeze recomputed when the input had them (same
+    wrist; joints pregrasp_open_fraction toward open / squeeze_fraction toward closed of check_options, as the
+    planner makes them), and metadata["relax"].
     """
     t0 = time.perf_counter()
     copt = check_options if check_options is not None else PlanOptions()
@@ -138,13 +137,15 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
     chk = final_check(hand, obj, pose, copt)
     energy, terms = evaluate_energy(hand, obj, pose, copt)  # DiPGrasp energies with check_options' weights
     terms.update(self_penetration_mm=chk["self_penetration_mm"], opposition=chk["opposition"])
-    pregrasp = squeeze = None
-    if src.pregrasp is not None:  # chosen for the relaxed joints as the planner chooses (first clear approach)
-        pregrasp, chk["approach_penetration_mm"] = choose_pregrasps(hand, obj, pose, copt)
-        terms["approach_penetration_mm"] = chk["approach_penetration_mm"]
-    if src.squeeze is not None:
-        squeeze = squeeze_poses(hand, pose, copt)
     valid = is_valid(chk, copt)
+    q = pose[:, 9:]
+    pregrasp = squeeze = None
+    if src.pregrasp is not None:  # the wrist did not move, so the planner's back-off stays as it was
+        pregrasp = np.array(src.pregrasp, dtype=np.float64)
+        pregrasp[:, 9:] = q + copt.pregrasp_open_fraction * (hand.open_q - q)
+    if src.squeeze is not None:
+        squeeze = pose.copy()
+        squeeze[:, 9:] = q + copt.squeeze_fraction * (hand.closed_q - q)
     if before is None:
         before = final_check(hand, obj, src.pose, copt)["penetration_mm"]
     meta["relax"] = {"seconds": time.perf_counter() - t0, "relax_time": opt.relax_time,

@@ -369,9 +369,6 @@ class Scene:
         self.wrist_coords = [b.joint_q_start[j] for j in self.wrist_joints]
         self.closed_q = np.asarray(hand.closed_q, dtype=np.float64)
         self.open_q = np.asarray(hand.open_q, dtype=np.float64)
-        # joints that close a finger; spread / abduction joints (closed = open) keep the grasp's value when the
-        # approach opens and the squeeze closes the hand (as warpgrasp.pregrasp.closing_joints)
-        self.closing = np.abs(self.closed_q - self.open_q) > 1e-9
         self.coords = b.joint_coord_count
         self.prismatic = np.array([jt == newton.JointType.PRISMATIC for (_, jt, _, _) in self.indep], dtype=bool)
 
@@ -492,15 +489,14 @@ class Scene:
             self._qpos_ctrl(self._joint_vector(qi), zero, out["qpos_grasp"][i], out["ctrl_grasp"][i])
             # squeeze target
             if mode == "pose":
-                qs = (squeeze[i, 9:] if squeeze is not None
-                      else qi + o.squeeze_fraction * (self.closed_q - qi) * self.closing)
+                qs = squeeze[i, 9:] if squeeze is not None else qi + o.squeeze_fraction * (self.closed_q - qi)
                 tgt = self._joint_vector(qs)
             elif mode == "step":
                 tgt = np.zeros(self.coords)
                 for k, (c, jt, lo, hi) in enumerate(self.indep):
                     dq = float(self.closed_q[k]) - float(qi[k])
                     step = o.squeeze_prismatic if self.prismatic[k] else o.squeeze_revolute
-                    sgn = np.sign(dq) if abs(dq) > 1e-6 and self.closing[k] else 0.0
+                    sgn = np.sign(dq) if abs(dq) > 1e-6 else 0.0
                     tgt[c] = np.clip(qi[k] + sgn * step, lo, hi)  # past the object: a blocked finger presses
                 for c, r, c0, c1 in self.mimic:
                     tgt[c] = c0 + c1 * tgt[self.indep[r][0]]
@@ -512,14 +508,14 @@ class Scene:
                 if pregrasp is not None:
                     q0, w0 = pregrasp[i, 9:], Rt @ (pregrasp[i, :3] - pose[i, :3])  # wrist offset, wrist frame
                 else:
-                    q0, w0 = qi + o.pregrasp_open_fraction * (self.open_q - qi) * self.closing, zero
+                    q0, w0 = qi + o.pregrasp_open_fraction * (self.open_q - qi), zero
                 self._qpos_ctrl(self._joint_vector(q0), w0, out["qpos_start"][i], out["ctrl_start"][i])
             elif mode == "step" and o.preopen > 0:
                 q0 = np.zeros(self.coords)
                 for k, (c, jt, lo, hi) in enumerate(self.indep):
                     dq = float(self.closed_q[k]) - float(qi[k])
                     step = o.squeeze_prismatic if self.prismatic[k] else o.squeeze_revolute
-                    sgn = np.sign(dq) if abs(dq) > 1e-6 and self.closing[k] else 0.0
+                    sgn = np.sign(dq) if abs(dq) > 1e-6 else 0.0
                     q0[c] = np.clip(qi[k] - sgn * step * o.preopen, lo, hi)
                 for c, r, c0, c1 in self.mimic:
                     q0[c] = c0 + c1 * q0[self.indep[r][0]]
