@@ -172,7 +172,7 @@ def main(argv=None) -> int:
                                  "grasps_per_s": len(gb) / sec, "success": r.success_rate, "base": args.base,
                                  "failures": r.failure_counts(), "object_collision": r.object_collision,
                                  "threads": (opt.threads or os.cpu_count()) if backend == "mujoco_cpu" else None,
-                                 "worlds": min(opt.worlds // 6 * 6, 6 * len(g)) if backend == "mujoco_warp" else None,
+                                 "worlds": min(opt.worlds // 6 * 6, 6 * len(gb)) if backend == "mujoco_warp" else None,
                                  "sim_seconds_per_held_grasp": opt.sim_seconds_per_grasp,
                                  "plan_seconds": plan_s})
                     print(f"  {protocol} {backend} {dev}: {len(g) / sec:.1f} grasps/s, success "
@@ -264,20 +264,10 @@ def parse_changes(text: str) -> dict:
 
 
 def tile_grasps(g, k: int):
-    """The grasps repeated k times (pose, pregrasp, squeeze)."""
+    """The grasps repeated k times (Grasps.subset of the indices tiled)."""
     import numpy as np
 
-    import warpgrasp as wg
-
-    if k <= 1:
-        return g
-
-    def rep(a):
-        return None if a is None else np.tile(a, (k,) + (1,) * (a.ndim - 1))
-
-    return wg.Grasps(g.hand_name, g.dof_names, rep(g.pose), pregrasp=rep(g.pregrasp), squeeze=rep(g.squeeze),
-                     valid=rep(np.asarray(g.valid)))
-
+    return g if k <= 1 else g.subset(np.tile(np.arange(len(g)), k))
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -93,3 +93,19 @@ def cube():
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture
+def fit_chunk_sizes(monkeypatch):
+    """The grasp count of every Search the GenDexGrasp fit builds (one per chunk), in order, for this test."""
+    from warpgrasp import search
+
+    sizes = []
+
+    class Recording(search.Search):
+        def __init__(self, hand, obj, pose, *a, **k):
+            sizes.append(pose.shape[0])
+            super().__init__(hand, obj, pose, *a, **k)
+
+    monkeypatch.setattr("warpgrasp.gendex.fit.Search", Recording)
+    return sizes

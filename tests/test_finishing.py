@@ -2,8 +2,10 @@
 fit_contact_map (issue 18)."""
 
 import numpy as np
+import pytest
 
 import warpgrasp as wg
+from warpgrasp.errors import OptionsError
 from warpgrasp.gendex import FitOptions
 from warpgrasp.gendex.fit import fit_check_options
 from warpgrasp.pregrasp import pregrasp_poses, squeeze_poses
@@ -31,3 +33,9 @@ def test_fit_closes_a_hovering_jaw_onto_the_cube(jaw, cube):
     # pregrasp and squeeze poses belong to the finished pose
     np.testing.assert_allclose(done.pregrasp, pregrasp_poses(jaw, done.pose, popt))
     np.testing.assert_allclose(done.squeeze, squeeze_poses(jaw, done.pose, popt))
+
+
+@pytest.mark.parametrize("steps", [-1, 2.5])
+def test_the_finishing_squeeze_takes_a_whole_number_of_steps(steps):
+    with pytest.raises(OptionsError, match="squeeze_refine_steps"):
+        FitOptions(squeeze_refine_steps=steps)

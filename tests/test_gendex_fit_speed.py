@@ -132,22 +132,14 @@ def test_object_penetration_hand_box_cull_keeps_the_energy(allegro_can):
 
 
 @pytest.mark.parametrize("changes", [{}, {"object_field": True}, {"contact_rematch_every": 3}])
-def test_fit_is_the_same_on_one_and_two_threads(jaw_box, monkeypatch, changes):
+def test_fit_is_the_same_on_one_and_two_threads(jaw_box, fit_chunk_sizes, changes):
     hand, obj = jaw_box
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         grasp = wg.plan(hand, obj, 2, seed=0, options=wg.PlanOptions(outer_steps=2, inner_steps=4))
     target = contact_map(hand, obj, grasp.pose)  # 2 maps
     S = search.MIN_GRASPS_PER_THREAD  # 2 maps x S starts: one chunk of whole maps per thread
-    sizes = []
-    real = search.Search
-
-    class Recording(real):
-        def __init__(self, hand, obj, pose, *a, **k):
-            sizes.append(pose.shape[0])
-            super().__init__(hand, obj, pose, *a, **k)
-
-    monkeypatch.setattr("warpgrasp.gendex.fit.Search", Recording)
+    sizes = fit_chunk_sizes
     runs = {}
     for threads in (1, 2):
         opt = FitOptions(threads=threads, **changes)

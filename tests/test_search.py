@@ -78,7 +78,7 @@ def test_chunks_hold_whole_maps():
     assert list(search.chunks(4, 1, multiple=2)) == [(0, 2), (2, 4)]  # a chunk never splits a map's starts
 
 
-def test_fit_of_10000_starts_runs_in_memory_bounded_chunks(jaw_box, monkeypatch):
+def test_fit_of_10000_starts_runs_in_memory_bounded_chunks(jaw_box, fit_chunk_sizes):
     """10,000 starts (2,500 maps x 4) under a 20 MB budget: every Search holds at most the chunk size, a whole
     number of maps, and together they cover every start once."""
     hand, obj = jaw_box
@@ -89,15 +89,7 @@ def test_fit_of_10000_starts_runs_in_memory_bounded_chunks(jaw_box, monkeypatch)
     target = rng.uniform(0.0, 1.0, size=(K, len(pts)))
     opt = FitOptions(memory_budget_mb=20.0)
     limit = search.chunk_size(hand, opt, search.FIT_TERMS, map_points=len(pts))
-    sizes = []
-    real = search.Search
-
-    class Recording(real):
-        def __init__(self, hand, obj, pose, *a, **k):
-            sizes.append(pose.shape[0])
-            super().__init__(hand, obj, pose, *a, **k)
-
-    monkeypatch.setattr("warpgrasp.gendex.fit.Search", Recording)
+    sizes = fit_chunk_sizes
     g = fit_contact_map(hand, obj, target, num_starts=S, steps=1, seed=0, points=pts, normals=nrm, options=opt)
     assert len(g.pose) == K and np.all(np.isfinite(g.energy))
     assert sum(sizes) == K * S and len(sizes) > 1

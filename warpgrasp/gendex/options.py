@@ -86,7 +86,7 @@ class FitOptions(Options):
         if self.field_band <= self.penetration_margin:
             raise OptionsError(f"FitOptions.field_band ({self.field_band} m) must exceed penetration_margin "
                                f"({self.penetration_margin} m): the field must cover every sample E_pen queries")
-        for name in ("threads", "contact_rematch_every"):
+        for name in ("threads", "contact_rematch_every", "squeeze_refine_steps"):
             value = getattr(self, name)
             if value < 0 or value != int(value):
                 raise OptionsError(f"FitOptions.{name} must be a whole number >= 0, got {value}")
