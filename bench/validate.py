@@ -175,7 +175,7 @@ def main(argv=None) -> int:
                                  "worlds": min(opt.worlds // 6 * 6, 6 * len(gb)) if backend == "mujoco_warp" else None,
                                  "sim_seconds_per_held_grasp": opt.sim_seconds_per_grasp,
                                  "plan_seconds": plan_s})
-                    print(f"  {protocol} {backend} {dev}: {len(g) / sec:.1f} grasps/s, success "
+                    print(f"  {protocol} {backend} {dev}: {len(gb) / sec:.1f} grasps/s, success "
                           f"{100 * r.success_rate:.0f}% {r.failure_counts()}", file=sys.stderr)
                 if len(reports) == 2:
                     a, b = reports["mujoco_warp"], reports["mujoco_cpu"]
@@ -196,6 +196,7 @@ def main(argv=None) -> int:
                                        "speedup": base_warp["seconds"] / sec, "failures": r.failure_counts()})
                         print(f"    warp lever {name}: agree with C {100 * levers[-1]['agree_with_cpu_full']:.1f}%, "
                               f"{len(gt) / sec:.1f} grasps/s ({levers[-1]['speedup']:.2f}x)", file=sys.stderr)
+                        write(args, info, rows, agreement, levers)  # a long lever run keeps what it measured
                     clear_scenes()
                 if args.levers is not None and not cuda:
                     full = reports["mujoco_cpu"]

@@ -17,6 +17,7 @@ from .kernels import wrench as wrench_kernels
 from .kinematics import check_pose, forward_kinematics, to_pose_array, transform_samples
 from .pregrasp import pregrasp_poses, squeeze_poses
 from .search import PLAN_TERMS, chunk_size, chunks, evaluate
+from .squeeze_force import squeeze_targets
 from .types import HandModel, ObjectModel
 
 __all__ = ["final_check", "measure", "is_valid", "opposition", "assemble_grasps", "empty_grasps", "wrench_score",
@@ -147,8 +148,9 @@ def joint_chains(hand: HandModel) -> np.ndarray:
 
 def drive_limits(hand: HandModel, pose: np.ndarray, opt) -> np.ndarray:
     """float [B, J]: the torque (N m, revolute) or force (N, prismatic) each joint's drive can hold at the grasp:
-    stiffness x (|squeeze target - q| + slack), the target squeeze_fraction toward the closed pose as the shake test
-    drives it (pregrasp.squeeze_poses); opt.joint_stiffness / joint_slack, prismatic_stiffness / prismatic_slack.
+    stiffness x (|squeeze target - q| + slack), the target squeeze_fraction toward the closed pose
+    (pregrasp.squeeze_poses: the drive's reach, also under squeeze_mode "force", whose target asks each drive for
+    the torque of cancelling contact forces); opt.joint_stiffness / joint_slack, prismatic_stiffness / prismatic_slack.
     Fixed joints: 1e30 (never limiting)."""
     kind = hand.joint_type.numpy()
     dof = np.maximum(hand.joint_dof.numpy(), 0)
@@ -250,7 +252,7 @@ def choose_pregrasps(hand: HandModel, obj: ObjectModel, pose: np.ndarray, option
 
 def assemble_grasps(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options) -> Grasps:
     """Grasps of poses [B, D]: DiPGrasp energies (options' weights, full mesh), the final check, the pregrasp
-    (choose_pregrasps) and squeeze poses, and `valid` by is_valid with options' thresholds. terms gains
+    (choose_pregrasps) and squeeze poses (squeeze_force.squeeze_targets, options.squeeze_mode), and `valid` by is_valid with options' thresholds. terms gains
     self_penetration_mm, opposition, contact_fingers, wrench_resistance and approach_penetration_mm. In the given
     order (not sorted)."""
     if len(pose) == 0:
@@ -264,4 +266,4 @@ def assemble_grasps(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options
         terms[k] = chk[k]
     terms["contact_fingers"] = chk["contact_fingers"].astype(np.float64)
     return Grasps(hand.name, hand.dof_names, pose, total, terms, chk["penetration_mm"], chk["contact_count"],
-                  is_valid(chk, options), pregrasp, squeeze_poses(hand, pose, options))
+                  is_valid(chk, options), pregrasp, squeeze_targets(hand, obj, pose, options))

@@ -11,6 +11,8 @@ from .option_base import Options, check_nonnegative, check_numbers, check_positi
 
 __all__ = ["PlanOptions", "LEGACY_CHECK"]
 
+SQUEEZE_MODES = ("force", "fraction")  # PlanOptions.squeeze_mode
+
 # The validity rule before issue 16 (warpgrasp 0.x up to commit 9e19c19): a link touches within 5 mm; no finger
 # count, no wrench test. PlanOptions(**LEGACY_CHECK) or options.replace(**LEGACY_CHECK) reproduces its `valid`.
 LEGACY_CHECK = {"contact_distance": 0.005, "min_contact_fingers": 0, "min_wrench_resistance": 0.0,
@@ -78,7 +80,15 @@ class PlanOptions(Options):
     squeeze_refine_bisections: int = 4  # then bisection to the first touch (reach / steps / 2^4 of the way)
     squeeze_refine_penetration_mm: float = 0.5  # a closed finger may not push the penetration above this
     # squeeze / pre-grasp outputs
-    squeeze_fraction: float = 0.15  # squeeze target: joints this fraction of the way toward the closed pose
+    squeeze_fraction: float = 0.15  # "fraction" squeeze target: joints this fraction of the way toward closed
+    # "force": BODex's squeeze, q + K^-1 J^T f for contact forces f that cancel (warpgrasp.squeeze_force);
+    # "fraction": squeeze_fraction toward the closed pose (also the fallback below two touching links)
+    squeeze_mode: str = "force"
+    squeeze_force: float = 15.0  # N: mean normal force per contact the squeeze target asks for. measured:
+    # bench/results/squeeze-modes-selection-cpu-2026-12-16.json (6 N: 120, 15 N: 121 of 192 held; fraction 108)
+    squeeze_contact_distance: float = 0.005  # m: links whose samples come this close press in the squeeze
+    squeeze_friction_share: float = 0.5  # the squeeze forces stay within this share of the friction cone
+    squeeze_cone_edges: int = 4  # edges of the linearised cones
     pregrasp_backoff: float = 0.05  # m: pre-grasp wrist backed off along the approach axis
     pregrasp_open_fraction: float = 0.5  # pre-grasp joints this fraction of the way toward the open pose
     # batching and execution
@@ -97,14 +107,17 @@ class PlanOptions(Options):
     field_coarse_spacing: float = 0.005  # m, coarse grid out to match_max_distance (far pull only)
 
     def __post_init__(self):
-        check_numbers(self)  # cuda_graph is a bool: bools pass as numbers here
+        check_numbers(self, skip=("squeeze_mode",))  # cuda_graph is a bool: bools pass as numbers here
+        if self.squeeze_mode not in SQUEEZE_MODES:
+            raise OptionsError(f"PlanOptions.squeeze_mode must be one of {SQUEEZE_MODES}, got {self.squeeze_mode!r}")
         check_positive(self, ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint",
                               "fc_contacts", "match_max_distance", "collision_query_distance", "contact_distance",
                               "friction", "push_force", "joint_stiffness", "prismatic_stiffness", "wrench_sweeps",
                               "barrier_object_points", "memory_budget_mb", "grad_clip", "max_grasps",
-                              "field_spacing", "field_band", "field_coarse_spacing"])
+                              "field_spacing", "field_band", "field_coarse_spacing", "squeeze_force",
+                              "squeeze_contact_distance", "squeeze_cone_edges"])
         check_within(self, ["squeeze_refine_reach", "fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction",
-                            "pregrasp_open_fraction"])
+                            "pregrasp_open_fraction", "squeeze_friction_share"])
         check_nonnegative(self, ["torsional_friction", "joint_slack", "prismatic_slack", "min_contact_fingers",
                                  "min_wrench_resistance", "max_approach_penetration_mm", "squeeze_refine_steps", "squeeze_refine_bisections",
                                  "squeeze_refine_penetration_mm"])

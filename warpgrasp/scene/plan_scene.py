@@ -38,7 +38,8 @@ from ..kinematics import forward_kinematics, hand_samples, to_pose_array, transf
 from ..object_model import estimate_normals, object_from_points
 from ..options import PlanOptions
 from ..planner import plan_metadata
-from ..pregrasp import pregrasp_poses, squeeze_poses
+from ..pregrasp import pregrasp_poses
+from ..squeeze_force import squeeze_targets
 from ..search import PLAN_TERMS, SCENE_TERMS, chunk_size, chunks, descend, evaluate
 from ..seeds import seed_poses
 from ..types import HandModel, ObjectModel, SceneObstacles
@@ -362,4 +363,4 @@ def assemble_scene(hand, obj, scene, pose, opt, clearance=DEFAULT_CLEARANCE) -> 
               "obstacle_distance_mm"):
         terms[k] = chk[k]
     return Grasps(hand.name, hand.dof_names, pose, total, terms, chk["penetration_mm"], chk["contact_count"], valid,
-                  pregrasp_poses(hand, pose, opt), squeeze_poses(hand, pose, opt))
+                  pregrasp_poses(hand, pose, opt), squeeze_targets(hand, obj, pose, opt))

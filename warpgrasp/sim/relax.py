@@ -121,8 +121,8 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
     penetration_mm / contact_count / valid / terms["self_penetration_mm", "opposition"] from
     warpgrasp.checks.final_check and is_valid, energy and terms from warpgrasp.search.evaluate_energy (check_options'
     weights), pregrasp / squeeze recomputed when the input had them (same
-    wrist; joints pregrasp_open_fraction toward open / squeeze_fraction toward closed of check_options, as the
-    planner makes them), and metadata["relax"].
+    wrist; joints pregrasp_open_fraction toward open of check_options; the squeeze by
+    squeeze_force.squeeze_targets under check_options, as the planner makes them), and metadata["relax"].
     """
     t0 = time.perf_counter()
     copt = check_options if check_options is not None else PlanOptions()
@@ -143,9 +143,10 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
     if src.pregrasp is not None:  # the wrist did not move, so the planner's back-off stays as it was
         pregrasp = np.array(src.pregrasp, dtype=np.float64)
         pregrasp[:, 9:] = q + copt.pregrasp_open_fraction * (hand.open_q - q)
-    if src.squeeze is not None:
-        squeeze = pose.copy()
-        squeeze[:, 9:] = q + copt.squeeze_fraction * (hand.closed_q - q)
+    if src.squeeze is not None:  # as the planner makes it (check_options.squeeze_mode)
+        from ..squeeze_force import squeeze_targets
+
+        squeeze = squeeze_targets(hand, obj, pose, copt)
     if before is None:
         before = final_check(hand, obj, src.pose, copt)["penetration_mm"]
     meta["relax"] = {"seconds": time.perf_counter() - t0, "relax_time": opt.relax_time,
