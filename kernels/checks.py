@@ -101,9 +101,14 @@ def penetration_depths(hand, obj, link_rot, link_pos, check_points, object_point
                   inputs=[check_points, hand.check_link, link_rot, link_pos, hand.shapes], outputs=[self_depth_out])
 
 
-def links_in_contact(hand, obj, contact_distance, surface_points, contact_out, normal_sum_out, point_sum_out):
-    """Per grasp and link [B, L]: how many surface samples touch obj, and the sums of the object normals and
-    closest object points there."""
-    wp.launch(links_in_contact_kernel, dim=surface_points.shape, device=hand.device,
+def links_in_contact(hand, obj, contact_distance, surface_points):
+    """Per grasp and link [B, L]: (how many surface samples touch obj, the sums of the object normals and of the
+    closest object points there), new Warp arrays."""
+    B, L, d = surface_points.shape[0], hand.link_count, hand.device
+    count = wp.zeros((B, L), dtype=int, device=d)
+    normal_sum = wp.zeros((B, L), dtype=wp.vec3, device=d)
+    point_sum = wp.zeros((B, L), dtype=wp.vec3, device=d)
+    wp.launch(links_in_contact_kernel, dim=surface_points.shape, device=d,
               inputs=[obj.mesh.id, obj.sign_method, contact_distance, surface_points, hand.surface_link],
-              outputs=[contact_out, normal_sum_out, point_sum_out])
+              outputs=[count, normal_sum, point_sum])
+    return count, normal_sum, point_sum

@@ -68,10 +68,7 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> dict:
         depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
         check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
                                          float(2.0 * obj.extent), depth_h, depth_o, depth_s)
-        samples = wp.zeros((B, hand.link_count), dtype=int, device=d)
-        normal_sum = wp.zeros((B, hand.link_count), dtype=wp.vec3, device=d)
-        point_sum = wp.zeros((B, hand.link_count), dtype=wp.vec3, device=d)
-        check_kernels.links_in_contact(hand, obj, opt.contact_distance, surf, samples, normal_sum, point_sum)
+        samples, normal_sum, point_sum = check_kernels.links_in_contact(hand, obj, opt.contact_distance, surf)
         residual = wp.zeros((B, 6), dtype=float, device=d)
         violation = wp.zeros((B, 6), dtype=float, device=d)
         limits = wp.array(drive_limits(hand, pose[a:b], opt).astype(np.float32), dtype=float, device=d)
@@ -252,9 +249,9 @@ def choose_pregrasps(hand: HandModel, obj: ObjectModel, pose: np.ndarray, option
 
 def assemble_grasps(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options) -> Grasps:
     """Grasps of poses [B, D]: DiPGrasp energies (options' weights, full mesh), the final check, the pregrasp
-    (choose_pregrasps) and squeeze poses (squeeze_force.squeeze_targets, options.squeeze_mode), and `valid` by is_valid with options' thresholds. terms gains
-    self_penetration_mm, opposition, contact_fingers, wrench_resistance and approach_penetration_mm. In the given
-    order (not sorted)."""
+    (choose_pregrasps) and squeeze poses (squeeze_force.squeeze_targets, options.squeeze_mode), and `valid` by
+    is_valid with options' thresholds. terms gains self_penetration_mm, opposition, contact_fingers,
+    wrench_resistance and approach_penetration_mm. In the given order (not sorted)."""
     if len(pose) == 0:
         return empty_grasps(hand)
     pose = check_pose(hand, pose)  # once: a search that diverged to NaN is reported here

@@ -17,7 +17,6 @@ it (dof_stiffness). A grasp touching with fewer than two links keeps the fractio
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
 
 from .kinematics import forward_kinematics, to_pose_array, transform_samples
 from .kernels import checks as check_kernels
@@ -25,7 +24,8 @@ from .pregrasp import squeeze_poses
 from .search import chunk_size, chunks
 from .types import HandModel, ObjectModel
 
-__all__ = ["squeeze_targets", "link_contacts", "internal_forces", "force_squeeze_poses", "dof_stiffness"]
+__all__ = ["squeeze_targets", "link_contacts", "internal_forces", "contact_jacobians", "force_squeeze_poses",
+           "dof_stiffness"]
 
 
 def squeeze_targets(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> np.ndarray:
@@ -39,16 +39,13 @@ def squeeze_targets(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) ->
 def link_contacts(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt):
     """Per grasp and link: (touching bool [B, L], point [B, L, 3], normal [B, L, 3] unit, out of the object), the
     mean closest object point and normal of the link's surface samples within opt.squeeze_contact_distance (m)."""
-    B, L, d = len(pose), hand.link_count, hand.device
+    B, L = len(pose), hand.link_count
     touching = np.zeros((B, L), bool)
     point, normal = np.zeros((B, L, 3)), np.zeros((B, L, 3))
     for a, b in chunks(B, chunk_size(hand, opt)):
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
         surf, _ = transform_samples(hand, link_rot, link_pos, "surface")
-        count = wp.zeros((b - a, L), dtype=int, device=d)
-        nsum = wp.zeros((b - a, L), dtype=wp.vec3, device=d)
-        psum = wp.zeros((b - a, L), dtype=wp.vec3, device=d)
-        check_kernels.links_in_contact(hand, obj, opt.squeeze_contact_distance, surf, count, nsum, psum)
+        count, nsum, psum = check_kernels.links_in_contact(hand, obj, opt.squeeze_contact_distance, surf)
         c = count.numpy()
         n = nsum.numpy().astype(np.float64)
         length = np.linalg.norm(n, axis=2, keepdims=True)
@@ -109,34 +106,52 @@ def dof_stiffness(hand: HandModel, opt) -> np.ndarray:
     return np.maximum(k, 1e-9)
 
 
-def force_squeeze_poses(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, step: float = 1e-4):
+def contact_jacobians(hand: HandModel, pose: np.ndarray, links: np.ndarray, points: np.ndarray, opt,
+                      step: float = 1e-4) -> np.ndarray:
+    """d(contact point)/d(dof) [B, C, 3, D] by finite differences of forward kinematics: contact c of grasp b sits
+    at points[b, c] (object frame) on link links[b, c] and moves with it; chunked like the final check."""
+    B, C = links.shape
+    D = len(hand.dof_names)
+    jac = np.zeros((B, C, 3, D))
+
+    def frames(p):  # rotation and position of each contact's link [n, C, 3, 3], [n, C, 3]
+        rot, pos = (a.numpy().astype(np.float64) for a in forward_kinematics(hand, to_pose_array(hand, p)))
+        return np.take_along_axis(rot, l[..., None, None], axis=1), np.take_along_axis(pos, l[..., None], axis=1)
+
+    for a, b in chunks(B, chunk_size(hand, opt)):
+        l, x = links[a:b], points[a:b]
+        rot0, pos0 = frames(pose[a:b])
+        local = np.einsum("bcji,bcj->bci", rot0, x - pos0)  # R^T (p - t)
+        for k in range(D):
+            p = pose[a:b].copy()
+            p[:, 9 + k] += step
+            rot, pos = frames(p)
+            jac[a:b, ..., k] = (np.einsum("bcij,bcj->bci", rot, local) + pos - x) / step
+    return jac
+
+
+def force_squeeze_poses(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt):
     """Squeeze targets [B, D] (module docstring) and a bool [B] of the grasps that got the force squeeze (the others
     keep pregrasp.squeeze_poses). opt: PlanOptions (squeeze_force, squeeze_contact_distance, squeeze_friction_share,
     squeeze_cone_edges, friction, joint_stiffness, prismatic_stiffness, squeeze_fraction for the fallback)."""
     pose = np.asarray(pose, dtype=np.float64)
     out = squeeze_poses(hand, pose, opt)
-    used = np.zeros(len(pose), bool)
-    if len(pose) == 0:
-        return out, used
     touching, point, normal = link_contacts(hand, obj, pose, opt)
-    D = len(hand.dof_names)
-    # contact points moved with their links when dof k moves by `step`: finite-difference Jacobians [B, L, 3, D]
-    rot0, pos0 = (a.numpy().astype(np.float64) for a in forward_kinematics(hand, to_pose_array(hand, pose)))
-    local = np.einsum("blji,blj->bli", rot0, point - pos0)  # R^T (p - t)
-    jac = np.zeros(point.shape + (D,))
-    for k in range(D):
-        p = pose.copy()
-        p[:, 9 + k] += step
-        rot, pos = (a.numpy().astype(np.float64) for a in forward_kinematics(hand, to_pose_array(hand, p)))
-        jac[..., k] = (np.einsum("blij,blj->bli", rot, local) + pos - point) / step
-    k_dof = dof_stiffness(hand, opt)
-    center = np.asarray(obj.center_of_mass, dtype=np.float64)
-    length = max(0.5 * obj.extent, 0.01)
     used = touching.sum(axis=1) >= 2
-    if used.any():
-        f, _ = internal_forces(point[used], normal[used], touching[used], center, opt.squeeze_force,
-                               opt.squeeze_friction_share * opt.friction, opt.squeeze_cone_edges, length)
-        # the hand pushes the object with f, so the joints exert J^T f (f acts at each link's contact point)
-        tau = np.einsum("blid,bli->bd", jac[used], f)
-        out[used, 9:] = np.clip(pose[used, 9:] + tau / k_dof, hand.dof_lower, hand.dof_upper)
+    rows = np.flatnonzero(used)
+    if len(rows) == 0:
+        return out, used
+    # each grasp's touching links first, in as many slots as the grasp touching most has: the solver and the
+    # Jacobians work on contacts only, not on every link
+    slots = int(touching[rows].sum(axis=1).max())
+    links = np.argsort(~touching[rows], axis=1, kind="stable")[:, :slots]
+    mask = np.take_along_axis(touching[rows], links, axis=1)
+    pts = np.take_along_axis(point[rows], links[..., None], axis=1)
+    nrm = np.take_along_axis(normal[rows], links[..., None], axis=1)
+    f, _ = internal_forces(pts, nrm, mask, np.asarray(obj.center_of_mass, dtype=np.float64), opt.squeeze_force,
+                           opt.squeeze_friction_share * opt.friction, opt.squeeze_cone_edges,
+                           max(0.5 * obj.extent, 0.01))
+    # the hand pushes the object with f, so the joints exert J^T f (f acts at each link's contact point)
+    tau = np.einsum("bcid,bci->bd", contact_jacobians(hand, pose[rows], links, pts, opt), f)
+    out[rows, 9:] = np.clip(pose[rows, 9:] + tau / dof_stiffness(hand, opt), hand.dof_lower, hand.dof_upper)
     return out, used

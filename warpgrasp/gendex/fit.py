@@ -39,11 +39,12 @@ from ..kinematics import check_pose
 from ..object_field import object_field
 from ..object_model import search_object
 from ..options import PlanOptions
-from ..pregrasp import pregrasp_poses, squeeze_poses
+from ..pregrasp import pregrasp_poses
 from ..rotations import axis_angle_to_matrix, matrix_to_r6, rotation_between
 from ..search import FIT_TERMS, ContactTarget, Search, run_chunks, term_weights
 from ..seeds import palm_in_root
 from ..squeeze import squeeze_refine
+from ..squeeze_force import squeeze_targets
 from ..types import HandModel, ObjectModel
 from .options import FitOptions
 
@@ -206,4 +207,4 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
             "seconds_split": {"setup": t_start - t0, "search": t_search - t_start,
                               "final_check": time.perf_counter() - t_search}}
     return Grasps(hand.name, tuple(hand.dof_names), pose, total, terms, chk["penetration_mm"], chk["contact_count"],
-                  valid, pregrasp_poses(hand, pose, popt), squeeze_poses(hand, pose, popt), meta)
+                  valid, pregrasp_poses(hand, pose, popt), squeeze_targets(hand, obj, pose, popt), meta)

@@ -22,6 +22,7 @@ from ..errors import OptionsError
 from ..grasps import Grasps
 from ..options import PlanOptions
 from ..search import evaluate_energy
+from ..squeeze_force import squeeze_targets
 from .options import SimOptions
 from .scene import get_scene, grasp_poses, resolve_backend
 from .steppers import map_threads, thread_count, thread_data, warp_stepper
@@ -144,8 +145,6 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
         pregrasp = np.array(src.pregrasp, dtype=np.float64)
         pregrasp[:, 9:] = q + copt.pregrasp_open_fraction * (hand.open_q - q)
     if src.squeeze is not None:  # as the planner makes it (check_options.squeeze_mode)
-        from ..squeeze_force import squeeze_targets
-
         squeeze = squeeze_targets(hand, obj, pose, copt)
     if before is None:
         before = final_check(hand, obj, src.pose, copt)["penetration_mm"]
