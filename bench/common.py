@@ -71,6 +71,28 @@ def object_path(name: str) -> str:
     return path if os.path.isfile(path) else name
 
 
+def quiet_hand(name: str, device: str = "cpu"):
+    """warpgrasp.load_hand without its load-time warnings (the bench's own output stays readable)."""
+    import warnings
+
+    import warpgrasp as wg
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return wg.load_hand(name, device=device)
+
+
+def quiet_object(name: str, device: str = "cpu"):
+    """warpgrasp.load_object of a YCB name or shipped object (object_path) without its mesh-repair warnings."""
+    import warnings
+
+    import warpgrasp as wg
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return wg.load_object(object_path(name), device=device)
+
+
 def markdown(rows: list[dict], columns: list[str]) -> str:
     head = "| " + " | ".join(columns) + " |\n|" + "|".join("---" for _ in columns) + "|\n"
     body = "".join("| " + " | ".join(_fmt(r.get(c, "")) for c in columns) + " |\n" for r in rows)

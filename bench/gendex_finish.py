@@ -23,13 +23,12 @@ import argparse
 import os
 import sys
 import time
-import warnings
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.dirname(HERE))
 
-from common import machine, markdown, object_path, save  # noqa: E402
+from common import machine, markdown, quiet_hand, quiet_object, save  # noqa: E402
 
 SELECTION_OBJECTS = ["005_tomato_soup_can", "014_lemon", "061_foam_brick"]  # the CVAE's selection objects: not
 # trained on and not the held-out test objects (warpgrasp.datasets.object_sets.YCB_MULTIHAND_TEST)
@@ -69,7 +68,6 @@ def main(argv=None) -> int:
     import warp as wp
 
     wp.config.quiet = True
-    import warpgrasp as wg
     from warpgrasp.cvae import SHIPPED_WEIGHTS, load_model, sample_contact_maps
     from warpgrasp.gendex import FitOptions, fit_contact_map
     from warpgrasp.gendex.fit import fit_check_options
@@ -81,13 +79,9 @@ def main(argv=None) -> int:
     popt = fit_check_options(FitOptions())
     rows = []
     for hand_name in args.hands:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            hand = wg.load_hand(hand_name)
+        hand = quiet_hand(hand_name)
         for obj_name in args.objects:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                obj = wg.load_object(object_path(obj_name))
+            obj = quiet_object(obj_name)
             t = time.perf_counter()
             maps = np.asarray(sample_contact_maps(model, obj, args.num, seed=args.seed), dtype=np.float64)
             fitted = fit_contact_map(hand, obj, maps, num_starts=args.starts, steps=args.steps, seed=args.seed,

@@ -18,11 +18,10 @@ Per grasp the checks (both rules) and the simulation outcome are written too, so
 
 import argparse
 import time
-import warnings
 
 import numpy as np
 
-from common import machine, markdown, object_path, save
+from common import machine, markdown, quiet_hand, quiet_object, save
 
 # Never used while tuning the validity rule or the search (tuning used 005_tomato_soup_can, 013_apple, 003_cracker_box,
 # 025_mug); the tests use 005_tomato_soup_can.
@@ -61,14 +60,10 @@ def run(device, hands, objects, num, seed=0, threads=1, plan_options=None):
     sim = SimOptions(threads=threads)
     rows, per_grasp = [], []
     for hand_name in hands:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            hand = wg.load_hand(hand_name, device=device)
+        hand = quiet_hand(hand_name, device)
         pooled = []
         for obj_name in objects:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                obj = wg.load_object(object_path(obj_name), device=device)
+            obj = quiet_object(obj_name, device)
             t = time.perf_counter()
             g = wg.plan(hand, obj, num, seed=seed, options=opt)
             t_plan = time.perf_counter() - t

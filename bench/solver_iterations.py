@@ -14,12 +14,11 @@ import argparse
 import os
 import sys
 import time
-import warnings
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-from common import machine, markdown, object_path, save  # noqa: E402
+from common import machine, markdown, quiet_hand, quiet_object, save  # noqa: E402
 
 CAPS = {"iterations 20": dict(iterations=20), "ls_iterations 20": dict(ls_iterations=20),
         "ls_iterations 10": dict(ls_iterations=10), "iterations 10, ls 20": dict(iterations=10, ls_iterations=20)}
@@ -40,10 +39,7 @@ def main(argv=None) -> int:
     import warpgrasp as wg
     from warpgrasp.sim import SimOptions, validate
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        hand = wg.load_hand(args.hand)
-        obj = wg.load_object(object_path(args.object))
+    hand, obj = quiet_hand(args.hand), quiet_object(args.object)
     g = wg.Grasps.load(args.grasps)
     niter = []
     step = mujoco.mj_step

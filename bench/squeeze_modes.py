@@ -12,11 +12,10 @@ after every pair (bench/results/<out>-<device>-<date>.json).
 import argparse
 import dataclasses
 import time
-import warnings
 
 import numpy as np
 
-from common import machine, markdown, object_path, save
+from common import machine, markdown, quiet_hand, quiet_object, save
 
 OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # bench/quality.py's
 VARIANTS = {
@@ -48,13 +47,9 @@ def main():
     opt, sim = wg.PlanOptions(), SimOptions(threads=args.threads)
     info, rows = machine("cpu"), []
     for hand_name in args.hands:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            hand = wg.load_hand(hand_name)
+        hand = quiet_hand(hand_name)
         for obj_name in args.objects:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                obj = wg.load_object(object_path(obj_name))
+            obj = quiet_object(obj_name)
             g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
             row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
             for name in args.variants:
@@ -76,14 +71,12 @@ def main():
 
 
 def per_hand(rows, variants):
-    out = []
-    for hand in dict.fromkeys(r["hand"] for r in rows):
-        rs = [r for r in rows if r["hand"] == hand]
-        out.append({"hand": hand, "planned": sum(r["planned"] for r in rs), "valid": sum(r["valid"] for r in rs),
-                    **{v: sum(r[v] for r in rs) for v in variants}})
-    out.append({"hand": "ALL", "planned": sum(r["planned"] for r in rows), "valid": sum(r["valid"] for r in rows),
-                **{v: sum(r[v] for r in rows) for v in variants}})
-    return out
+    """Counts summed per hand, then over every row ("ALL")."""
+    def total(label, rs):
+        return {"hand": label, **{k: sum(r[k] for r in rs) for k in ["planned", "valid", *variants]}}
+
+    hands = dict.fromkeys(r["hand"] for r in rows)
+    return [total(h, [r for r in rows if r["hand"] == h]) for h in hands] + [total("ALL", rows)]
 
 
 if __name__ == "__main__":

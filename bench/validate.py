@@ -22,13 +22,12 @@ import argparse
 import os
 import sys
 import time
-import warnings
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.dirname(HERE))
 
-from common import machine, markdown, object_path, save  # noqa: E402
+from common import machine, markdown, object_path, quiet_hand, save  # noqa: E402
 
 DEFAULT_OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # not used in tuning
 
@@ -139,9 +138,7 @@ def main(argv=None) -> int:
     card = info.get("gpu", f"{info['cpu']} ({info['cores']} cores)")
     rows, agreement, levers = [], [], []
     for hand_name in args.hands:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            hand = wg.load_hand(hand_name, device=device)
+        hand = quiet_hand(hand_name, device)
         for obj_name in args.objects:
             obj = wg.load_object(object_path(obj_name), device=device)
             t = time.perf_counter()
