@@ -46,6 +46,10 @@ WARP_LEVERS = {
     "push_time 1 s": dict(push_time=1.0),
     "worlds 768": dict(worlds=768),
     "worlds 12288": dict(worlds=12288),
+    "iterations 20, ls 20, noslip off": dict(iterations=20, ls_iterations=20, noslip_iterations=0),
+    "iterations 10, ls 20, push_time 1 s": dict(iterations=10, ls_iterations=20, push_time=1.0),
+    "iterations 10, ls 20, noslip off, push_time 1 s": dict(iterations=10, ls_iterations=20, noslip_iterations=0,
+                                                             push_time=1.0),
 }
 
 
