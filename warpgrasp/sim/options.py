@@ -20,9 +20,10 @@ __all__ = ["SimOptions", "BACKENDS", "COLLISIONS", "PROTOCOLS"]
 
 BACKENDS = ("auto", "mujoco_cpu", "mujoco_warp")
 COLLISIONS = ("auto", "hull", "decomposition")
+DECOMPOSITIONS = ("vhacd", "coacd")
 SQUEEZE = ("pose", "step", "off")
-_STRINGS = ("protocol", "backend", "collision", "solver", "integrator", "cone", "squeeze", "drift_reference",
-            "pregrasp")
+_STRINGS = ("protocol", "backend", "collision", "decomposition", "solver", "integrator", "cone", "squeeze",
+            "drift_reference", "pregrasp")
 _TUPLES = ("hand_solref", "hand_solimp")
 
 
@@ -71,8 +72,12 @@ class SimOptions(Options):
     collision: str = "auto"  # "auto": convex hull if the mesh is (nearly) convex, else convex decomposition; "hull";
     # "decomposition". MuJoCo collides meshes as their convex hull, so non-convex objects need parts
     convex_tolerance: float = 0.002  # m: a mesh whose surface lies within this of its hull collides as the hull
+    decomposition: str = "vhacd"  # "vhacd" (vhacdx, 2-3 s per YCB object) or "coacd" (the coacd package, as BODex's
+    # assets; 20-150 s per YCB object, parts cached on disk, surface 2-4x closer to the mesh: bench/collision_geometry)
     decomposition_max_parts: int = 16  # V-HACD maxConvexHulls. measured: 2-3 s per YCB object
     decomposition_resolution: int = 100000  # V-HACD voxel resolution. measured (400k default: 4x slower)
+    coacd_threshold: float = 0.05  # CoACD concavity threshold (its default; BODex's assets)
+    coacd_max_parts: int = 0  # CoACD max_convex_hull (parts merged down to this many); 0 = no limit
     maxhullvert: int = -1  # vertices per collision hull, -1 = no limit. measured: Newton's 64 shrinks round objects
     # --- hand drives -----------------------------------------------------------------------------------------------
     ke_prismatic: float | None = None  # N/m position gain of prismatic joints
@@ -123,7 +128,8 @@ class SimOptions(Options):
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
             if not isinstance(v, (int, float)) or v != v:
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
-        choices = {"backend": BACKENDS, "collision": COLLISIONS, "squeeze": SQUEEZE, "cone": ("elliptic", "pyramidal"),
+        choices = {"backend": BACKENDS, "collision": COLLISIONS, "decomposition": DECOMPOSITIONS,
+                   "squeeze": SQUEEZE, "cone": ("elliptic", "pyramidal"),
                    "drift_reference": ("start", "settled"), "pregrasp": ("grasps", "open")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -135,12 +141,13 @@ class SimOptions(Options):
         check_positive(self, ["dt", "settle_time", "push_time", "max_drift", "max_rotation", "max_settle_drift",
                               "worlds", "iterations", "ls_iterations", "relax_time", "relax_gain_scale",
                               "relax_object_mass_scale", "decomposition_max_parts", "decomposition_resolution",
+                              "coacd_threshold",
                               "approach_segments", "check_interval", "tolerance"])
         check_nonnegative(self, ["threads", "push_accel", "squeeze_prismatic", "squeeze_revolute", "preopen",
                                  "friction", "ke_prismatic", "kd_prismatic", "ke_revolute", "kd_revolute", "armature",
                                  "contact_margin", "contact_distance", "mu_torsional", "mu_rolling", "impratio",
                                  "approach_time", "object_mass", "max_start_penetration", "min_contacts",
-                                 "noslip_iterations", "ke_wrist", "kd_wrist", "squeeze_fraction",
+                                 "noslip_iterations", "coacd_max_parts", "ke_wrist", "kd_wrist", "squeeze_fraction",
                                  "pregrasp_open_fraction"])
         for name in ("object_density", "hand_density"):
             v = getattr(self, name)

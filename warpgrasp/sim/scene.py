@@ -14,10 +14,10 @@ tolerance), and the mujoco_warp backend puts the same MjModel on the device (`mu
 `worlds` worlds of data, so both backends step one model.
 
 Object collision: MuJoCo collides a mesh geom as its convex hull, so (nearly) convex objects use their hull, other
-objects a V-HACD convex decomposition (trimesh + vhacdx, 2-3 s per YCB object), cached in memory and on disk
-(`parts_cache_dir()`: $WARPGRASP_PARTS_CACHE, else ~/.cache/warpgrasp/parts; one .npz per mesh and decomposition
-setting, written atomically, so a dataset over many objects decomposes each once per machine). Mass, centre of mass and inertia come
-from the ObjectModel, scaled to SimOptions.object_mass (or object_density), never from the collision parts.
+objects a V-HACD convex decomposition (trimesh + vhacdx, 2-3 s per YCB object; SimOptions.decomposition "coacd":
+CoACD, 10-55 s), cached in memory and on disk (`parts_cache_dir()`: $WARPGRASP_PARTS_CACHE, else
+~/.cache/warpgrasp/parts; one .npz per mesh and decomposition setting, written atomically, so a dataset over many
+objects decomposes each once per machine). Mass, centre of mass and inertia come from the ObjectModel, scaled to SimOptions.object_mass (or object_density), never from the collision parts.
 """
 
 from __future__ import annotations
@@ -160,6 +160,8 @@ def object_collision_parts(obj, opt: SimOptions):
     """(parts [(V, F), ...], description) of the object's collision geometry in the object frame (cached)."""
     key = (_object_key(obj), opt.collision, opt.decomposition_max_parts, opt.decomposition_resolution,
            opt.convex_tolerance)
+    if opt.decomposition != "vhacd":  # (V-HACD's key keeps its old form: caches already on disk stay valid)
+        key += (opt.decomposition, opt.coacd_threshold, opt.coacd_max_parts)
     if key in _parts_cache:
         _parts_cache.move_to_end(key)
         return _parts_cache[key]
@@ -187,19 +189,16 @@ def _compute_parts(obj, opt: SimOptions):
     parts = None
     if mode == "decomposition":
         try:
-            raw = trimesh.decomposition.convex_decomposition(
-                mesh, maxConvexHulls=int(opt.decomposition_max_parts), resolution=int(opt.decomposition_resolution))
-            if isinstance(raw, dict):
-                raw = [raw]
-            parts = []
-            for p in raw:
-                v, f = (p["vertices"], p["faces"]) if isinstance(p, dict) else (p.vertices, p.faces)
-                if len(v) >= 4 and len(f) >= 4:
-                    parts.append((np.asarray(v, np.float64), np.asarray(f, np.int64)))
+            parts = _decompose(mesh, opt)
             if not parts:
-                raise RuntimeError("V-HACD returned no parts")
-            what = f"convex decomposition ({len(parts)} parts)"
-        except Exception as e:  # vhacdx missing or failed: fall back to the hull, and say so
+                raise RuntimeError(f"{opt.decomposition} returned no parts")
+            what = f"convex decomposition ({len(parts)} parts)" + (", CoACD" if opt.decomposition == "coacd" else "")
+        except ImportError:
+            if opt.decomposition == "coacd":
+                raise
+            warnings.warn(f"object '{obj.name}': vhacdx is not installed; colliding with its convex hull")
+            parts = None
+        except Exception as e:  # the decomposition failed: fall back to the hull, and say so
             warnings.warn(f"object '{obj.name}': convex decomposition failed ({e}); colliding with its convex hull")
             parts = None
     if parts is None:
@@ -207,6 +206,38 @@ def _compute_parts(obj, opt: SimOptions):
         parts = [(np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int64))]
         what = "convex hull" if (convex or mode == "hull") else "convex hull (decomposition failed)"
     return parts, what
+
+
+def _decompose(mesh, opt: SimOptions):
+    """Convex parts [(V, F), ...] of a trimesh by V-HACD (vhacdx) or CoACD (coacd), hulls of fewer than 4
+    vertices or faces dropped."""
+    import trimesh
+
+    if opt.decomposition == "coacd":
+        try:
+            import coacd
+        except ImportError as e:  # asked for by name: never silently collide with something else
+            raise ImportError("SimOptions(decomposition='coacd') needs the coacd package: pip install coacd") from e
+
+        coacd.set_log_level("error")
+        raw = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=float(opt.coacd_threshold),
+                              max_convex_hull=int(opt.coacd_max_parts) or -1, seed=0)
+    else:
+        raw = trimesh.decomposition.convex_decomposition(
+            mesh, maxConvexHulls=int(opt.decomposition_max_parts), resolution=int(opt.decomposition_resolution))
+        if isinstance(raw, dict):
+            raw = [raw]
+    parts = []
+    for p in raw:  # trimesh gives dicts or Trimesh objects, coacd (vertices, faces) pairs
+        if isinstance(p, dict):
+            v, f = p["vertices"], p["faces"]
+        elif hasattr(p, "faces"):
+            v, f = p.vertices, p.faces
+        else:
+            v, f = p
+        if len(v) >= 4 and len(f) >= 4:
+            parts.append((np.asarray(v, np.float64), np.asarray(f, np.int64)))
+    return parts
 
 
 def object_inertials(obj, opt: SimOptions, mass_scale: float = 1.0):

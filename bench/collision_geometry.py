@@ -1,0 +1,137 @@
+"""Object collision geometry in the shake test: how far each decomposition's surface stands off the mesh, and what
+that does to the verdicts of the same planned grasps under the default strict protocol.
+
+    python bench/collision_geometry.py [--hands barrett allegro shadow leap] [--objects ...] [--num 12]
+        [--variants "vhacd 16" "coacd 0.05" ...] [--out collision-geometry]
+
+Per object and variant: the parts' count, the time to decompose, and the OUTWARD error: points sampled on the
+parts' outer surface (not inside another part) and their distance to the mesh where they lie outside it (mm,
+p50 / p90 / p99 / max). A collider that stands proud of the mesh makes grasps planned on the mesh start deep in
+MuJoCo. Per (hand, object): plan `num` grasps once (PlanOptions defaults), validate EVERY planned grasp with each
+variant (nothing else changes): held counts, failures, start depth in MuJoCo, validation seconds. Written after
+every pair (bench/results/<out>-cpu-<date>.json).
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from common import machine, markdown, quiet_hand, quiet_object, save
+
+OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # bench/quality.py's
+VARIANTS = {
+    "vhacd 16": dict(decomposition="vhacd"),  # the default
+    "vhacd 32": dict(decomposition="vhacd", decomposition_max_parts=32),
+    "coacd 0.05": dict(decomposition="coacd", coacd_threshold=0.05),
+    "coacd 0.05, <= 16 parts": dict(decomposition="coacd", coacd_threshold=0.05, coacd_max_parts=16),
+}
+
+
+def outward_error_mm(mesh, parts, samples: int = 4000) -> np.ndarray:
+    """Distance (mm) to the mesh of points on the parts' outer surface, 0 where a point lies inside the mesh (sign
+    from the nearest face's normal, which also works on open scans)."""
+    import trimesh
+
+    hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
+    areas = np.array([h.area for h in hulls])
+    counts = np.random.default_rng(0).multinomial(samples, areas / areas.sum())
+    outer = []
+    for i, (h, n) in enumerate(zip(hulls, counts)):
+        if n == 0:
+            continue
+        p, _ = trimesh.sample.sample_surface(h, int(n), seed=i)
+        buried = np.zeros(len(p), bool)  # inside another part by > 0.5 mm: not a colliding surface
+        for j, g in enumerate(hulls):
+            if j != i:
+                plane = p @ g.face_normals.T - np.einsum("fk,fk->f", g.triangles[:, 0], g.face_normals)
+                buried |= plane.max(axis=1) < -5e-4
+        outer.append(p[~buried])
+    pts = np.concatenate(outer)
+    closest, dist, tri = trimesh.proximity.closest_point(mesh, pts)
+    outside = np.einsum("pk,pk->p", pts - closest, mesh.face_normals[tri]) > 0
+    return 1000.0 * np.where(outside, dist, 0.0)
+
+
+def fidelity(obj, sim, names):
+    import trimesh
+
+    from warpgrasp.sim.scene import object_collision_parts
+
+    mesh = trimesh.Trimesh(np.asarray(obj.vertices, np.float64), np.asarray(obj.faces, np.int64), process=False)
+    rows = []
+    for name in names:
+        t = time.perf_counter()
+        parts, what = object_collision_parts(obj, sim.replace(**VARIANTS[name]))
+        sec = time.perf_counter() - t  # 0 when cached on disk
+        e = outward_error_mm(mesh, parts)
+        rows.append({"object": obj.name, "variant": name, "collision": what, "parts": len(parts),
+                     "seconds (0 = cached)": sec, "outward p50 mm": float(np.median(e)),
+                     "outward p90 mm": float(np.percentile(e, 90)), "outward p99 mm": float(np.percentile(e, 99)),
+                     "outward max mm": float(e.max()), "outward > 1 mm": float(np.mean(e > 1.0))})
+        print({k: (round(v, 2) if isinstance(v, float) else v) for k, v in rows[-1].items()}, flush=True)
+    return rows
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
+    p.add_argument("--objects", nargs="+", default=OBJECTS)
+    p.add_argument("--num", type=int, default=12)
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--collision", default="auto", help="SimOptions.collision of every variant: auto (hulls for "
+                                                       "nearly convex objects) or decomposition (always)")
+    p.add_argument("--threads", type=int, default=0, help="MuJoCo C threads (0 = every core)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="collision-geometry")
+    args = p.parse_args()
+
+    import warp as wp
+
+    wp.config.quiet = True
+    import warpgrasp as wg
+    from warpgrasp.sim import SimOptions
+
+    opt, sim = wg.PlanOptions(), SimOptions(threads=args.threads, collision=args.collision)
+    info, geometry, rows = machine("cpu"), [], []
+    objects = {name: quiet_object(name) for name in args.objects}
+    for obj in objects.values():
+        geometry += fidelity(obj, sim, args.variants)
+
+    def write():
+        save(args.out, "cpu", {"machine": info, "protocol": sim.protocol, "num": args.num, "seed": args.seed,
+                               "collision": args.collision, "variants": {k: VARIANTS[k] for k in args.variants},
+                               "geometry": geometry, "rows": rows, "per_hand": per_hand(rows, args.variants)})
+
+    write()
+    for hand_name in args.hands:
+        hand = quiet_hand(hand_name)
+        for obj_name, obj in objects.items():
+            g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
+            row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
+            for name in args.variants:
+                t = time.perf_counter()
+                r = wg.validate(hand, obj, g, options=sim.replace(**VARIANTS[name]))
+                row[f"{name} s"] = time.perf_counter() - t
+                row[name] = int(r.success.sum())
+                row[f"{name} failures"] = r.failure_counts()
+                row[f"{name} start depth p50 mm"] = float(np.nanmedian(r.start_penetration_mm))
+                row[f"{name} start depth max mm"] = float(np.nanmax(r.start_penetration_mm))
+            rows.append(row)
+            print(hand_name, obj_name, {k: row[k] for k in ["planned", "valid"] + args.variants}, flush=True)
+            write()
+    print(markdown(geometry, ["object", "variant", "parts", "outward p90 mm", "outward p99 mm", "outward max mm"]))
+    print(markdown(per_hand(rows, args.variants), ["hand", "planned"] + args.variants))
+
+
+def per_hand(rows, variants):
+    """Counts summed per hand, then over every row ("ALL")."""
+    def total(label, rs):
+        return {"hand": label, **{k: sum(r[k] for r in rs) for k in ["planned", "valid", *variants]}}
+
+    hands = dict.fromkeys(r["hand"] for r in rows)
+    return [total(h, [r for r in rows if r["hand"] == h]) for h in hands] + [total("ALL", rows)]
+
+
+if __name__ == "__main__":
+    main()
