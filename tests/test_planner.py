@@ -8,6 +8,7 @@ import pytest
 import warpgrasp as wg
 from warpgrasp.errors import OptionsError
 from warpgrasp.options import LEGACY_CHECK
+from warpgrasp.pregrasp import pregrasp_poses
 
 from conftest import ycb_mesh
 
@@ -119,8 +120,15 @@ def test_squeeze_and_pregrasp_move_the_right_way():
     # closing the jaw lowers the finger joint (closed pose 0), opening raises it
     assert np.all(g.squeeze[:, 9] <= g.pose[:, 9] + 1e-12)
     assert np.all(g.pregrasp[:, 9] >= g.pose[:, 9] - 1e-12)
-    # pre-grasp wrist is backed off from the object
-    assert np.all(np.linalg.norm(g.pregrasp[:, :3], axis=1) > np.linalg.norm(g.pose[:, :3], axis=1) - 1e-9)
+    # the default pre-grasp: the grasp's wrist, fingers 3% toward open; where its approach penetrates, the wrist
+    # backed off 5 cm (checks.PREGRASP_CANDIDATES)
+    opt = wg.PlanOptions()
+    first = pregrasp_poses(hand, g.pose, opt)
+    backed = np.linalg.norm(g.pregrasp[:, :3] - g.pose[:, :3], axis=1)
+    same = np.all(np.isclose(g.pregrasp, first, atol=1e-12), axis=1)
+    assert np.all(same | np.isclose(backed, 0.05, atol=1e-9))
+    np.testing.assert_allclose(first[:, 9:] - g.pose[:, 9:], 0.03 * (hand.open_q - g.pose[:, 9:]), atol=1e-12)
+    np.testing.assert_allclose(first[:, :9], g.pose[:, :9])
 
 
 def test_zero_grasps_and_bad_options():

@@ -211,11 +211,10 @@ def empty_grasps(hand: HandModel, term_names=PLAN_TERMS) -> Grasps:
                   np.zeros(0, dtype=bool))
 
 
-# Pre-grasps tried in this order (backoff m, open fraction): the options' own, then fully open at the options'
-# backoff, then the grasp's wrist with the fingers 10% toward open (DexGraspBench's pregrasp for DexGraspNet data:
-# 0.9 q at the grasp wrist). measured (Barrett, tomato soup can, strict protocol): 0/8 held from the first alone,
-# 4/8 from the last; wrapped fingers backed straight off sweep through the object.
-PREGRASP_CANDIDATES = ((None, None), (None, 1.0), (0.0, 0.1))
+# Pre-grasps tried in this order (backoff m, open fraction): the options' own (by default the grasp's wrist with the
+# fingers 3% toward open), then the wrist backed off 5 cm with the fingers half open (the default before), then
+# backed off fully open. measured: bench/results/pregrasp-modes-*-cpu-2026-12-16.json (PlanOptions.pregrasp_*)
+PREGRASP_CANDIDATES = ((None, None), (0.05, 0.5), (0.05, 1.0))
 
 
 def approach_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, pregrasp: np.ndarray, options,
