@@ -256,6 +256,26 @@ def test_sigkill_resume_and_verify(tmp_path):
     assert hashlib.sha256(victim.read_bytes()).hexdigest() == victim_sha  # recomputed byte for byte
 
 
+def test_readable_shard_with_the_wrong_hash_is_recomputed(tmp_path):
+    """A shard that still reads but fails its manifest sha256 (here: a pose edited and the file rewritten) is
+    recomputed on resume, never adopted as a shard written after the last manifest update."""
+    from warpgrasp.datasets.format import read_manifest, read_npz, sha256_file, write_npz
+
+    out = tmp_path / "ds"
+    _generate(out, hands="parallel_jaw", objects="cube,can")
+    m = read_manifest(str(out))
+    entry = m["shards"]["000000"]
+    path = out / entry["file"]
+    arrays, meta = read_npz(str(path))
+    arrays["pose"] = arrays["pose"] + 1.0
+    write_npz(str(path), arrays, meta)
+    assert sha256_file(str(path)) != entry["sha256"]
+    s = _generate(out, hands="parallel_jaw", objects="cube,can")
+    assert s["complete"] and s["planned_this_run"] == 4 and s["adopted"] == 0
+    assert sha256_file(str(path)) == entry["sha256"]  # recomputed byte for byte
+    assert wd.verify(str(out)).ok
+
+
 def test_settings_change_is_refused(serial_ds):
     out, _ = serial_ds
     with pytest.raises(DatasetError, match="other settings"):

@@ -65,12 +65,14 @@ def _generate(tmp, *extra):
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
-    """Parallel-jaw grasps of the cube (default planner) and their contact maps: some hold under one protocol only."""
+    """Parallel-jaw grasps of the cube and their contact maps: some hold under one protocol only (the pregrasp
+    backed off 5 cm with the jaw half open, which the strict protocol's approach makes harder than the default's)."""
     tmp = tmp_path_factory.mktemp("generate")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         hand, obj = wg.load_hand("parallel_jaw", device="cpu"), wg.load_object("cube", device="cpu")
-        grasps = wg.plan(hand, obj, 8, seed=0)
+        old_pregrasp = wg.PlanOptions(pregrasp_backoff=0.05, pregrasp_open_fraction=0.5)
+        grasps = wg.plan(hand, obj, 8, seed=0, options=old_pregrasp)
     np.save(tmp / "maps.npy", contact_map(hand, obj, grasps.pose))
     return tmp, grasps
 

@@ -61,7 +61,7 @@ class DatasetWriter:
         os.makedirs(self.root, exist_ok=True)
         self._remove_stale_temporaries()
         want = self.base["config_sha256"]
-        old = None
+        old, corrupted = None, set()
         if os.path.isfile(os.path.join(self.root, MANIFEST)):
             old = read_manifest(self.root)
             if old.get("config_sha256") != want:
@@ -82,9 +82,10 @@ class DatasetWriter:
                     self.seconds[int(e["task"])] = old.get("seconds", {}).get(str(e["task"]))
                 else:
                     self.redo += 1
+                    corrupted.add(int(e["task"]))
         by_index = {int(t["index"]): t for t in self.tasks}
         for idx, t in by_index.items():  # shards written after the last manifest update (killed job)
-            if idx in self.shards:
+            if idx in self.shards or idx in corrupted:  # a shard that fails its manifest sha256 is never adopted
                 continue
             p = os.path.join(self.root, t["file"])
             if not os.path.isfile(p):
