@@ -8,7 +8,9 @@ in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
 - "relax": warpgrasp.sim.relax only (the paper's pipeline: the fit, then the physics relaxation);
 - "squeeze, relax": warpgrasp.squeeze.squeeze_refine on the fitted poses (the planner's last step), then relax:
   what fit_contact_map (default FitOptions) + relax gives;
-- "relax, squeeze": relax, then squeeze_refine and the planner's checks.
+- "relax, squeeze": relax, then squeeze_refine and the planner's checks;
+- "relax, pregrasp half open": relax with the pregrasp's fingers half open (PlanOptions' default before the 3%
+  pregrasp; relax keeps the grasp's wrist).
 Each row: success per protocol, valid (the fit's rule after finishing), usable (valid and held under the strict
 protocol), failures, penetration. Writes bench/results/<--out>-cpu-<date>.json after every pair.
 
@@ -32,7 +34,7 @@ from common import machine, markdown, quiet_hand, quiet_object, save  # noqa: E4
 
 SELECTION_OBJECTS = ["005_tomato_soup_can", "014_lemon", "061_foam_brick"]  # the CVAE's selection objects: not
 # trained on and not the held-out test objects (warpgrasp.datasets.object_sets.YCB_MULTIHAND_TEST)
-VARIANTS = ("relax", "squeeze, relax", "relax, squeeze")
+VARIANTS = ("relax", "squeeze, relax", "relax, squeeze", "relax, pregrasp half open")
 
 
 def finish(hand, obj, fitted, variant, popt):
@@ -43,6 +45,8 @@ def finish(hand, obj, fitted, variant, popt):
     from warpgrasp.squeeze import squeeze_refine
 
     g = fitted
+    if variant == "relax, pregrasp half open":  # the pregrasp before the planner's default moved to 3% open
+        popt = popt.replace(pregrasp_open_fraction=0.5)
     if variant == "squeeze, relax":
         pose = squeeze_refine(hand, obj, g.pose, popt)
         g = wg.Grasps(g.hand_name, g.dof_names, pose, pregrasp=g.pregrasp, squeeze=g.squeeze)
