@@ -91,10 +91,10 @@ class PlanOptions(Options):
     squeeze_cone_edges: int = 4  # edges of the linearised cones
     pregrasp_backoff: float = 0.0  # m: pre-grasp wrist backed off along the approach axis
     pregrasp_open_fraction: float = 0.03  # pre-grasp joints this fraction of the way toward the open pose. measured
-    # (bench/pregrasp_modes.py, strict protocol, every planned grasp): the grasp's wrist with the fingers 3% open
-    # held 129 of 192 on the selection objects and 142 of 192 on 4 untuned ones, against 121 / 101 for the
-    # wrist backed off 5 cm with the fingers half open (the default before): fingers that travel far reach the
-    # free object one after another and push it away while the hand closes
+    # (bench/pregrasp_modes.py, strict protocol, every planned grasp): with these defaults (and the fallbacks of
+    # checks.PREGRASP_CANDIDATES) 132 of 192 held on the selection objects and 140 of 192 on 4 untuned ones,
+    # against 121 / 101 for the wrist backed off 5 cm with the fingers half open (the default before): fingers that
+    # travel far reach the free object one after another and push it away while the hand closes
     # batching and execution
     cuda_graph: bool = True  # capture each optimiser step as a CUDA graph (off: eager launches, for profiling)
     memory_budget_mb: float = 1024.0  # planner working memory per chunk; larger batches run in chunks

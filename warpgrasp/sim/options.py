@@ -73,7 +73,8 @@ class SimOptions(Options):
     # "decomposition". MuJoCo collides meshes as their convex hull, so non-convex objects need parts
     convex_tolerance: float = 0.002  # m: a mesh whose surface lies within this of its hull collides as the hull
     decomposition: str = "vhacd"  # "vhacd" (vhacdx, 2-3 s per YCB object) or "coacd" (the coacd package, as BODex's
-    # assets; 20-150 s per YCB object, parts cached on disk, surface 2-4x closer to the mesh: bench/collision_geometry)
+    # assets; 11-55 s per YCB object, cached on disk). measured (bench/collision_geometry.py): CoACD stands less
+    # proud on some scans, not all, and the strict verdicts of planned grasps barely change (101 vs 96 of 192)
     decomposition_max_parts: int = 16  # V-HACD maxConvexHulls. measured: 2-3 s per YCB object
     decomposition_resolution: int = 100000  # V-HACD voxel resolution. measured (400k default: 4x slower)
     coacd_threshold: float = 0.05  # CoACD concavity threshold (its default; BODex's assets)

@@ -15,9 +15,10 @@ tolerance), and the mujoco_warp backend puts the same MjModel on the device (`mu
 
 Object collision: MuJoCo collides a mesh geom as its convex hull, so (nearly) convex objects use their hull, other
 objects a V-HACD convex decomposition (trimesh + vhacdx, 2-3 s per YCB object; SimOptions.decomposition "coacd":
-CoACD, 10-55 s), cached in memory and on disk (`parts_cache_dir()`: $WARPGRASP_PARTS_CACHE, else
+CoACD, 11-55 s), cached in memory and on disk (`parts_cache_dir()`: $WARPGRASP_PARTS_CACHE, else
 ~/.cache/warpgrasp/parts; one .npz per mesh and decomposition setting, written atomically, so a dataset over many
-objects decomposes each once per machine). Mass, centre of mass and inertia come from the ObjectModel, scaled to SimOptions.object_mass (or object_density), never from the collision parts.
+objects decomposes each once per machine). Mass, centre of mass and inertia come from the ObjectModel, scaled to
+SimOptions.object_mass (or object_density), never from the collision parts.
 """
 
 from __future__ import annotations
