@@ -50,6 +50,9 @@ class PlanOptions(Options):
     # seeds
     seed_tilt_deg: float = 10.0  # random tilt of the approach axis away from the surface normal
     seed_retries: int = 4  # rounds of re-seeding colliding seeds farther out
+    seed_preshape: float = 0.0  # seeds' joints start a random fraction in [0, this) of the way from open to closed
+    # (0: open hands, the paper's seeds). measured (bench/seed_preshape.py, 4 selection objects, held / diversity of
+    # held grasps): 0 -> 132 / 0.17 rad, 0.3 -> 127 / 0.17, 0.6 -> 107 / 0.19 of 192; so off by default
     # final check. The rule (warpgrasp.checks.is_valid, issue 16) follows the strict shake test
     # (warpgrasp.sim protocol "dexgraspbench" = DexGraspBench, DGB); LEGACY_CHECK gives back the rule before it.
     contact_distance: float = 0.001  # m: a link touches the object within this (issue 16: <= 1 mm; was 5 mm)
@@ -121,7 +124,7 @@ class PlanOptions(Options):
                               "field_spacing", "field_band", "field_coarse_spacing", "squeeze_force",
                               "squeeze_contact_distance", "squeeze_cone_edges"])
         check_within(self, ["squeeze_refine_reach", "fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction",
-                            "pregrasp_open_fraction", "squeeze_friction_share"])
+                            "pregrasp_open_fraction", "squeeze_friction_share", "seed_preshape"])
         check_nonnegative(self, ["torsional_friction", "joint_slack", "prismatic_slack", "min_contact_fingers",
                                  "min_wrench_resistance", "max_approach_penetration_mm", "squeeze_refine_steps", "squeeze_refine_bisections",
                                  "squeeze_refine_penetration_mm"])

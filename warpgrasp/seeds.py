@@ -19,12 +19,13 @@ def palm_in_root(hand, q: np.ndarray):
 
 
 def seed_poses(hand, points: np.ndarray, normals: np.ndarray, count: int, rng: np.random.Generator,
-               tilt_deg: float = 10.0, offset_scale: float = 1.0, start: int = 0) -> np.ndarray:
+               tilt_deg: float = 10.0, offset_scale: float = 1.0, start: int = 0, preshape: float = 0.0) -> np.ndarray:
     """`count` open-hand grasp vectors [count, 9 + dof] facing FPS points of the object's surface samples.
 
     The palm origin sits `offset` (uniform in spec.palm_offset, times offset_scale) out along the normal of the
     chosen point, the palm approach axis points back along -normal (tilted by up to tilt_deg at random),
-    with a random roll about it.
+    with a random roll about it. preshape > 0: each joint starts a random fraction in [0, preshape) of the way from
+    open toward closed (drawn after everything else, so preshape 0 keeps the random stream of before).
     """
     n_pts = len(points)
     order = farthest_point_sampling(points, min(count, n_pts), start=start)
@@ -48,4 +49,6 @@ def seed_poses(hand, points: np.ndarray, normals: np.ndarray, count: int, rng: n
     R_root = R_palm @ R_pr.T
     t_root = palm_pos - np.einsum("bij,j->bi", R_root, t_pr)
     q = np.broadcast_to(hand.open_q, (count, hand.dof))
+    if preshape > 0:
+        q = q + preshape * rng.uniform(0, 1, size=(count, hand.dof)) * (hand.closed_q - hand.open_q)
     return np.concatenate([t_root, matrix_to_r6(R_root), q], axis=1)
