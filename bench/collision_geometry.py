@@ -12,14 +12,12 @@ variant (nothing else changes): held counts, failures, start depth in MuJoCo, va
 every pair (bench/results/<out>-cpu-<date>.json).
 """
 
-import argparse
 import time
 
 import numpy as np
 
-from common import machine, markdown, quiet_hand, quiet_object, save
+from common import UNTUNED_OBJECTS, machine, markdown, pair_parser, pairs, per_hand, quiet_object, save
 
-OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # bench/quality.py's
 VARIANTS = {
     "vhacd 16": dict(decomposition="vhacd"),  # the default
     "vhacd 32": dict(decomposition="vhacd", decomposition_max_parts=32),
@@ -74,17 +72,12 @@ def fidelity(obj, sim, names):
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
-    p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=12)
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p = pair_parser(__doc__, UNTUNED_OBJECTS, "collision-geometry", VARIANTS)
     p.add_argument("--collision", default="auto", help="SimOptions.collision of every variant: auto (hulls for "
                                                        "nearly convex objects) or decomposition (always)")
     p.add_argument("--threads", type=int, default=0, help="MuJoCo C threads (0 = every core)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="collision-geometry")
     args = p.parse_args()
+    counts = ["planned", "valid", *args.variants]
 
     import warp as wp
 
@@ -101,36 +94,25 @@ def main():
     def write():
         save(args.out, "cpu", {"machine": info, "protocol": sim.protocol, "num": args.num, "seed": args.seed,
                                "collision": args.collision, "variants": {k: VARIANTS[k] for k in args.variants},
-                               "geometry": geometry, "rows": rows, "per_hand": per_hand(rows, args.variants)})
+                               "geometry": geometry, "rows": rows, "per_hand": per_hand(rows, counts)})
 
     write()
-    for hand_name in args.hands:
-        hand = quiet_hand(hand_name)
-        for obj_name, obj in objects.items():
-            g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
-            row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
-            for name in args.variants:
-                t = time.perf_counter()
-                r = wg.validate(hand, obj, g, options=sim.replace(**VARIANTS[name]))
-                row[f"{name} s"] = time.perf_counter() - t
-                row[name] = int(r.success.sum())
-                row[f"{name} failures"] = r.failure_counts()
-                row[f"{name} start depth p50 mm"] = float(np.nanmedian(r.start_penetration_mm))
-                row[f"{name} start depth max mm"] = float(np.nanmax(r.start_penetration_mm))
-            rows.append(row)
-            print(hand_name, obj_name, {k: row[k] for k in ["planned", "valid"] + args.variants}, flush=True)
-            write()
+    for hand_name, hand, obj_name, obj in pairs(args.hands, objects):
+        g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
+        row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
+        for name in args.variants:
+            t = time.perf_counter()
+            r = wg.validate(hand, obj, g, options=sim.replace(**VARIANTS[name]))
+            row[f"{name} s"] = time.perf_counter() - t
+            row[name] = int(r.success.sum())
+            row[f"{name} failures"] = r.failure_counts()
+            row[f"{name} start depth p50 mm"] = float(np.nanmedian(r.start_penetration_mm))
+            row[f"{name} start depth max mm"] = float(np.nanmax(r.start_penetration_mm))
+        rows.append(row)
+        print(hand_name, obj_name, {k: row[k] for k in ["planned", "valid"] + args.variants}, flush=True)
+        write()
     print(markdown(geometry, ["object", "variant", "parts", "outward p90 mm", "outward p99 mm", "outward max mm"]))
-    print(markdown(per_hand(rows, args.variants), ["hand", "planned"] + args.variants))
-
-
-def per_hand(rows, variants):
-    """Counts summed per hand, then over every row ("ALL")."""
-    def total(label, rs):
-        return {"hand": label, **{k: sum(r[k] for r in rs) for k in ["planned", "valid", *variants]}}
-
-    hands = dict.fromkeys(r["hand"] for r in rows)
-    return [total(h, [r for r in rows if r["hand"] == h]) for h in hands] + [total("ALL", rows)]
+    print(markdown(per_hand(rows, counts), ["hand", "planned"] + args.variants))
 
 
 if __name__ == "__main__":

@@ -119,3 +119,46 @@ def save(name: str, device: str, payload: dict) -> str:
 
     atomic_write(path, write)
     return path
+
+
+# --- benches that plan per (hand, object) and shake-test each plan several ways -------------------------------------
+PLANNER_HANDS = ["barrett", "allegro", "shadow", "leap"]
+UNTUNED_OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # quality.py's
+PLANNER_SELECTION_OBJECTS = ["005_tomato_soup_can", "013_apple", "003_cracker_box", "025_mug"]  # squeeze_modes'
+
+
+def pair_parser(doc: str, objects: list, out: str, variants=None):
+    """argparse parser of a per-(hand, object) bench: --hands --objects --num --seed --out, and --variants (names
+    of `variants`, all by default) when given."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    p.add_argument("--hands", nargs="+", default=PLANNER_HANDS)
+    p.add_argument("--objects", nargs="+", default=objects)
+    p.add_argument("--num", type=int, default=12)
+    if variants is not None:
+        p.add_argument("--variants", nargs="+", default=list(variants), choices=list(variants))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=out)
+    return p
+
+
+def pairs(hands: list, objects):
+    """(hand name, hand, object name, object) for every pair, hand-major; each hand and object loaded once.
+    objects: names, or a dict name -> loaded object."""
+    loaded = objects if isinstance(objects, dict) else {}
+    for hand_name in hands:
+        hand = quiet_hand(hand_name)
+        for obj_name in objects:
+            if obj_name not in loaded:
+                loaded[obj_name] = quiet_object(obj_name)
+            yield hand_name, hand, obj_name, loaded[obj_name]
+
+
+def per_hand(rows: list, keys: list) -> list:
+    """`keys` summed over the rows of each hand, then over every row ("ALL")."""
+    def total(label, rs):
+        return {"hand": label, **{k: sum(r[k] for r in rs) for k in keys}}
+
+    hands = dict.fromkeys(r["hand"] for r in rows)
+    return [total(h, [r for r in rows if r["hand"] == h]) for h in hands] + [total("ALL", rows)]

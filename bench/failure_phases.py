@@ -10,14 +10,12 @@ hand holds the grasp's q, no squeeze target), "no approach" (the hand starts at 
 each grasp (deg, over the windows that ran). Written after every pair (bench/results/<out>-cpu-<date>.json).
 """
 
-import argparse
 import math
 
 import numpy as np
 
-from common import machine, markdown, quiet_hand, quiet_object, save
+from common import UNTUNED_OBJECTS, machine, markdown, pair_parser, pairs, per_hand, save
 
-OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # bench/quality.py's
 VARIANTS = {
     "default": {},
     "no push": dict(push_accel=0.0),
@@ -28,14 +26,7 @@ VARIANTS = {
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
-    p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=12)
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="failure-phases")
-    args = p.parse_args()
+    args = pair_parser(__doc__, UNTUNED_OBJECTS, "failure-phases", VARIANTS).parse_args()
 
     import warp as wp
 
@@ -44,28 +35,22 @@ def main():
     from warpgrasp.sim import SimOptions
 
     info, rows = machine("cpu"), []
-    for hand_name in args.hands:
-        hand = quiet_hand(hand_name)
-        for obj_name in args.objects:
-            obj = quiet_object(obj_name)
-            g = wg.plan(hand, obj, args.num, seed=args.seed)
-            row = {"hand": hand_name, "object": obj_name, "planned": len(g)}
-            for name in args.variants:
-                r = wg.validate(hand, obj, g, options=SimOptions(**VARIANTS[name]))
-                row[name] = int(r.success.sum())
-                row[f"{name} failures"] = r.failure_counts()
-                with np.errstate(invalid="ignore"):
-                    worst = np.where(np.isfinite(r.rotation), r.rotation, -np.inf).max(axis=1)
-                row[f"{name} worst rotation deg"] = [None if not np.isfinite(x) else round(math.degrees(x), 1)
-                                                     for x in worst]
-            rows.append(row)
-            print(hand_name, obj_name, {k: row[k] for k in ["planned", *args.variants]}, flush=True)
-            save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed,
-                                   "variants": {k: VARIANTS[k] for k in args.variants}, "rows": rows})
-    totals = [{"hand": h, **{k: sum(r[k] for r in rows if r["hand"] == h) for k in ["planned", *args.variants]}}
-              for h in [*dict.fromkeys(r["hand"] for r in rows)]]
-    totals.append({"hand": "ALL", **{k: sum(r[k] for r in rows) for k in ["planned", *args.variants]}})
-    print(markdown(totals, ["hand", "planned", *args.variants]))
+    for hand_name, hand, obj_name, obj in pairs(args.hands, args.objects):
+        g = wg.plan(hand, obj, args.num, seed=args.seed)
+        row = {"hand": hand_name, "object": obj_name, "planned": len(g)}
+        for name in args.variants:
+            r = wg.validate(hand, obj, g, options=SimOptions(**VARIANTS[name]))
+            row[name] = int(r.success.sum())
+            row[f"{name} failures"] = r.failure_counts()
+            with np.errstate(invalid="ignore"):
+                worst = np.where(np.isfinite(r.rotation), r.rotation, -np.inf).max(axis=1)
+            row[f"{name} worst rotation deg"] = [None if not np.isfinite(x) else round(math.degrees(x), 1)
+                                                 for x in worst]
+        rows.append(row)
+        print(hand_name, obj_name, {k: row[k] for k in ["planned", *args.variants]}, flush=True)
+        save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed,
+                               "variants": {k: VARIANTS[k] for k in args.variants}, "rows": rows})
+    print(markdown(per_hand(rows, ["planned", *args.variants]), ["hand", "planned", *args.variants]))
 
 
 if __name__ == "__main__":

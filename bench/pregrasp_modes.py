@@ -13,14 +13,12 @@ diagnoses, not pregrasps. Per (hand, object): held, failures. Written after
 every pair (bench/results/<out>-cpu-<date>.json).
 """
 
-import argparse
 import dataclasses
 
 import numpy as np
 
-from common import machine, markdown, quiet_hand, quiet_object, save
+from common import PLANNER_SELECTION_OBJECTS, machine, markdown, pair_parser, pairs, per_hand, save
 
-OBJECTS = ["005_tomato_soup_can", "013_apple", "003_cracker_box", "025_mug"]  # bench/squeeze_modes' selection set
 VARIANTS = {
     "chosen": None,
     "backoff 0.05, open 0.5": (0.05, 0.5),
@@ -54,14 +52,7 @@ def pregrasps(hand, g, variant, opt):
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
-    p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=12)
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="pregrasp-modes")
-    args = p.parse_args()
+    args = pair_parser(__doc__, PLANNER_SELECTION_OBJECTS, "pregrasp-modes", VARIANTS).parse_args()
 
     import warp as wp
 
@@ -70,26 +61,19 @@ def main():
     from warpgrasp.sim import SimOptions
 
     opt, info, rows = wg.PlanOptions(), machine("cpu"), []
-    for hand_name in args.hands:
-        hand = quiet_hand(hand_name)
-        for obj_name in args.objects:
-            obj = quiet_object(obj_name)
-            g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
-            row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
-            for name in args.variants:
-                sim = SimOptions(approach_time=0.0) if VARIANTS[name] == "none" else SimOptions()
-                r = wg.validate(hand, obj, dataclasses.replace(g, pregrasp=pregrasps(hand, g, name, opt)),
-                                options=sim)
-                row[name] = int(r.success.sum())
-                row[f"{name} failures"] = r.failure_counts()
-            rows.append(row)
-            print(hand_name, obj_name, {k: row[k] for k in ["planned", *args.variants]}, flush=True)
-            save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "variants": args.variants,
-                                   "rows": rows})
-    totals = [{"hand": h, **{k: sum(r[k] for r in rows if r["hand"] == h) for k in ["planned", *args.variants]}}
-              for h in [*dict.fromkeys(r["hand"] for r in rows)]]
-    totals.append({"hand": "ALL", **{k: sum(r[k] for r in rows) for k in ["planned", *args.variants]}})
-    print(markdown(totals, ["hand", "planned", *args.variants]))
+    for hand_name, hand, obj_name, obj in pairs(args.hands, args.objects):
+        g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
+        row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
+        for name in args.variants:
+            sim = SimOptions(approach_time=0.0) if VARIANTS[name] == "none" else SimOptions()
+            r = wg.validate(hand, obj, dataclasses.replace(g, pregrasp=pregrasps(hand, g, name, opt)), options=sim)
+            row[name] = int(r.success.sum())
+            row[f"{name} failures"] = r.failure_counts()
+        rows.append(row)
+        print(hand_name, obj_name, {k: row[k] for k in ["planned", *args.variants]}, flush=True)
+        save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "variants": args.variants,
+                               "rows": rows})
+    print(markdown(per_hand(rows, ["planned", *args.variants]), ["hand", "planned", *args.variants]))
 
 
 if __name__ == "__main__":

@@ -8,24 +8,16 @@ C), relax them (SimOptions defaults) and validate again. Rows: held, failures, p
 MuJoCo start depth (median mm). Written after every pair (bench/results/<out>-cpu-<date>.json).
 """
 
-import argparse
 import time
 
 import numpy as np
 
-from common import machine, markdown, quiet_hand, quiet_object, save
+from common import PLANNER_SELECTION_OBJECTS, machine, markdown, pair_parser, pairs, save
 
-OBJECTS = ["005_tomato_soup_can", "013_apple", "003_cracker_box", "025_mug"]  # bench/squeeze_modes' selection set
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
-    p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=12)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="relax-planned")
-    args = p.parse_args()
+    args = pair_parser(__doc__, PLANNER_SELECTION_OBJECTS, "relax-planned").parse_args()
 
     import warp as wp
 
@@ -34,24 +26,21 @@ def main():
     from warpgrasp.sim import relax
 
     info, rows = machine("cpu"), []
-    for hand_name in args.hands:
-        hand = quiet_hand(hand_name)
-        for obj_name in args.objects:
-            obj = quiet_object(obj_name)
-            g = wg.plan(hand, obj, args.num, seed=args.seed)
-            t = time.perf_counter()
-            relaxed = relax(hand, obj, g)
-            row = {"hand": hand_name, "object": obj_name, "planned": len(g), "relax s": time.perf_counter() - t}
-            for name, gg in (("as planned", g), ("relaxed", relaxed)):
-                r = wg.validate(hand, obj, gg)
-                row[name] = int(r.success.sum())
-                row[f"{name} failures"] = r.failure_counts()
-                row[f"{name} penetration p50 mm"] = float(np.median(gg.penetration_mm))
-                row[f"{name} start depth p50 mm"] = float(np.nanmedian(r.start_penetration_mm))
-            rows.append(row)
-            print(hand_name, obj_name, {k: (round(v, 2) if isinstance(v, float) else v) for k, v in row.items()
-                                        if "failures" not in k}, flush=True)
-            save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "rows": rows})
+    for hand_name, hand, obj_name, obj in pairs(args.hands, args.objects):
+        g = wg.plan(hand, obj, args.num, seed=args.seed)
+        t = time.perf_counter()
+        relaxed = relax(hand, obj, g)
+        row = {"hand": hand_name, "object": obj_name, "planned": len(g), "relax s": time.perf_counter() - t}
+        for name, gg in (("as planned", g), ("relaxed", relaxed)):
+            r = wg.validate(hand, obj, gg)
+            row[name] = int(r.success.sum())
+            row[f"{name} failures"] = r.failure_counts()
+            row[f"{name} penetration p50 mm"] = float(np.median(gg.penetration_mm))
+            row[f"{name} start depth p50 mm"] = float(np.nanmedian(r.start_penetration_mm))
+        rows.append(row)
+        print(hand_name, obj_name, {k: (round(v, 2) if isinstance(v, float) else v) for k, v in row.items()
+                                    if "failures" not in k}, flush=True)
+        save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "rows": rows})
     totals = [{"hand": h, **{k: sum(r[k] for r in rows if r["hand"] == h) for k in ("planned", "as planned",
                                                                                    "relaxed")}}
               for h in dict.fromkeys(r["hand"] for r in rows)]

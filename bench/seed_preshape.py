@@ -8,23 +8,15 @@ Per (hand, object, preshape): held of planned, failures, and the diversity of th
 the joint-value std, rad; issue 16's target >= 0.30). Written after every pair (bench/results/<out>-cpu-<date>.json).
 """
 
-import argparse
-
 import numpy as np
 
-from common import machine, markdown, quiet_hand, quiet_object, save
+from common import PLANNER_SELECTION_OBJECTS, machine, markdown, pair_parser, pairs, save
 
-OBJECTS = ["005_tomato_soup_can", "013_apple", "003_cracker_box", "025_mug"]  # bench/squeeze_modes' selection set
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
-    p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=12)
+    p = pair_parser(__doc__, PLANNER_SELECTION_OBJECTS, "seed-preshape")
     p.add_argument("--preshapes", nargs="+", type=float, default=[0.0, 0.3, 0.6])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="seed-preshape")
     args = p.parse_args()
 
     import warp as wp
@@ -33,19 +25,16 @@ def main():
     import warpgrasp as wg
 
     info, rows = machine("cpu"), []
-    for hand_name in args.hands:
-        hand = quiet_hand(hand_name)
-        for obj_name in args.objects:
-            obj = quiet_object(obj_name)
-            for preshape in args.preshapes:
-                g = wg.plan(hand, obj, args.num, seed=args.seed, options=wg.PlanOptions(seed_preshape=preshape))
-                r = wg.validate(hand, obj, g)
-                held = g.pose[r.success, 9:]
-                rows.append({"hand": hand_name, "object": obj_name, "preshape": preshape, "planned": len(g),
-                             "held": int(r.success.sum()), "failures": r.failure_counts(),
-                             "held diversity rad": float(held.std(axis=0).mean()) if len(held) > 1 else None})
-                print({k: v for k, v in rows[-1].items() if k != "failures"}, flush=True)
-            save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "rows": rows})
+    for hand_name, hand, obj_name, obj in pairs(args.hands, args.objects):
+        for preshape in args.preshapes:
+            g = wg.plan(hand, obj, args.num, seed=args.seed, options=wg.PlanOptions(seed_preshape=preshape))
+            r = wg.validate(hand, obj, g)
+            held = g.pose[r.success, 9:]
+            rows.append({"hand": hand_name, "object": obj_name, "preshape": preshape, "planned": len(g),
+                         "held": int(r.success.sum()), "failures": r.failure_counts(),
+                         "held diversity rad": float(held.std(axis=0).mean()) if len(held) > 1 else None})
+            print({k: v for k, v in rows[-1].items() if k != "failures"}, flush=True)
+        save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "rows": rows})
     totals = []
     for hand_name in [*dict.fromkeys(r["hand"] for r in rows), None]:
         for preshape in args.preshapes:

@@ -9,15 +9,13 @@ variant's squeeze poses (nothing else changes). Writes held counts and failures 
 after every pair (bench/results/<out>-<device>-<date>.json).
 """
 
-import argparse
 import dataclasses
 import time
 
 import numpy as np
 
-from common import machine, markdown, quiet_hand, quiet_object, save
+from common import UNTUNED_OBJECTS, machine, markdown, pair_parser, pairs, per_hand, save
 
-OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # bench/quality.py's
 VARIANTS = {
     "fraction": dict(squeeze_mode="fraction"),
     "force 6 N, 3 mm": dict(squeeze_mode="force", squeeze_force=6.0, squeeze_contact_distance=0.003),
@@ -27,15 +25,10 @@ VARIANTS = {
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
-    p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=12)
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p = pair_parser(__doc__, UNTUNED_OBJECTS, "squeeze-modes", VARIANTS)
     p.add_argument("--threads", type=int, default=0, help="MuJoCo C threads (0 = every core)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="squeeze-modes")
     args = p.parse_args()
+    counts = ["planned", "valid", *args.variants]
 
     import warp as wp
 
@@ -46,37 +39,25 @@ def main():
 
     opt, sim = wg.PlanOptions(), SimOptions(threads=args.threads)
     info, rows = machine("cpu"), []
-    for hand_name in args.hands:
-        hand = quiet_hand(hand_name)
-        for obj_name in args.objects:
-            obj = quiet_object(obj_name)
-            g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
-            row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
-            for name in args.variants:
-                t = time.perf_counter()
-                sq = squeeze_targets(hand, obj, g.pose, opt.replace(**VARIANTS[name]))
-                t_sq = time.perf_counter() - t
-                r = wg.validate(hand, obj, dataclasses.replace(g, squeeze=sq), options=sim)
-                row[name] = int(r.success.sum())
-                row[f"{name} held of valid"] = int((r.success & g.valid).sum())
-                row[f"{name} failures"] = r.failure_counts()
-                row[f"{name} squeeze s"] = t_sq
-                row[f"{name} max joint move rad"] = float(np.abs(sq[:, 9:] - g.pose[:, 9:]).max())
-            rows.append(row)
-            print(hand_name, obj_name, {k: row[k] for k in ["planned", "valid"] + args.variants}, flush=True)
-            save(args.out, "cpu", {"machine": info, "protocol": sim.protocol, "num": args.num, "seed": args.seed,
-                                   "variants": {k: VARIANTS[k] for k in args.variants}, "rows": rows,
-                                   "per_hand": per_hand(rows, args.variants)})
-    print(markdown(per_hand(rows, args.variants), ["hand", "planned"] + args.variants))
-
-
-def per_hand(rows, variants):
-    """Counts summed per hand, then over every row ("ALL")."""
-    def total(label, rs):
-        return {"hand": label, **{k: sum(r[k] for r in rs) for k in ["planned", "valid", *variants]}}
-
-    hands = dict.fromkeys(r["hand"] for r in rows)
-    return [total(h, [r for r in rows if r["hand"] == h]) for h in hands] + [total("ALL", rows)]
+    for hand_name, hand, obj_name, obj in pairs(args.hands, args.objects):
+        g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
+        row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
+        for name in args.variants:
+            t = time.perf_counter()
+            sq = squeeze_targets(hand, obj, g.pose, opt.replace(**VARIANTS[name]))
+            t_sq = time.perf_counter() - t
+            r = wg.validate(hand, obj, dataclasses.replace(g, squeeze=sq), options=sim)
+            row[name] = int(r.success.sum())
+            row[f"{name} held of valid"] = int((r.success & g.valid).sum())
+            row[f"{name} failures"] = r.failure_counts()
+            row[f"{name} squeeze s"] = t_sq
+            row[f"{name} max joint move rad"] = float(np.abs(sq[:, 9:] - g.pose[:, 9:]).max())
+        rows.append(row)
+        print(hand_name, obj_name, {k: row[k] for k in ["planned", "valid"] + args.variants}, flush=True)
+        save(args.out, "cpu", {"machine": info, "protocol": sim.protocol, "num": args.num, "seed": args.seed,
+                               "variants": {k: VARIANTS[k] for k in args.variants}, "rows": rows,
+                               "per_hand": per_hand(rows, counts)})
+    print(markdown(per_hand(rows, counts), ["hand", "planned"] + args.variants))
 
 
 if __name__ == "__main__":
