@@ -5,9 +5,9 @@ another (issue 16).
     python bench/rule_search.py --fit bench/results/quality-pregrasp-selection-cpu-2026-12-16.json \\
         --test bench/results/quality-pregrasp-cpu-2026-12-16.json [--out rule-search]
 
-Features come from the quality files' per-grasp records (the `legacy_*` checks are those at 5 mm). Rule: penetration
-<= P mm, self-penetration <= 2 mm, >= 2 touching links opposing (<= -0.3), >= F fingers, wrench resistance >= W,
-approach penetration <= A mm. The grid's rule with the highest agreement on the fit files (ties: the simpler, then
+Features come from the quality files' per-grasp records (the `legacy_*` checks are those at 5 mm). Rule:
+warpgrasp.checks.is_valid (PlanOptions' other thresholds) with penetration <= P mm, >= F fingers, wrench resistance
+>= W (0 = off) and approach penetration <= A mm. The grid's rule with the highest agreement on the fit files (ties: the simpler, then
 the stricter) is scored on the test files, per hand, against the current rule on the same grasps.
 """
 
@@ -17,7 +17,7 @@ import json
 
 import numpy as np
 
-from common import markdown, save
+from common import markdown, quiet_hand, save
 
 GRID = {"P": (1.0, 2.0, 3.0, np.inf), "F": (0, 2, 3), "W": (0.0, 0.5, 0.8, 0.9, 0.95, 0.99, 0.999),
         "A": (2.0, 5.0, np.inf)}
@@ -31,15 +31,25 @@ def records(paths):
     return out
 
 
-def accepts(g, P, F, W, A) -> bool:
-    fingers = min(F, 2) if g["hand"] == "parallel_jaw" else F
-    return (g["penetration_mm"] <= P and g["self_penetration_mm"] <= 2.0 and g["legacy_contact_count"] >= 2
-            and g["legacy_opposition"] >= 0.3 and g["legacy_contact_fingers"] >= fingers
-            and g["legacy_wrench_resistance"] >= W and g["approach_penetration_mm"] <= A)
+def accepts(gs, rule, finger_counts) -> np.ndarray:
+    """bool [G]: warpgrasp.checks.is_valid on the records' 5 mm checks, with the rule's thresholds."""
+    from warpgrasp.checks import is_valid
+    from warpgrasp.options import PlanOptions
+
+    P, F, W, A = rule
+    check = {"penetration_mm": np.array([g["penetration_mm"] for g in gs]),
+             "self_penetration_mm": np.array([g["self_penetration_mm"] for g in gs]),
+             "contact_count": np.array([g["legacy_contact_count"] for g in gs]),
+             "opposition": np.array([g["legacy_opposition"] for g in gs]),
+             "contact_fingers": np.array([g["legacy_contact_fingers"] for g in gs]),
+             "hand_fingers": np.array([finger_counts[g["hand"]] for g in gs]),
+             "wrench_resistance": np.array([g["legacy_wrench_resistance"] for g in gs]),
+             "approach_penetration_mm": np.array([g["approach_penetration_mm"] for g in gs])}
+    return is_valid(check, PlanOptions(max_penetration_mm=P, min_contact_fingers=F, min_wrench_resistance=W,
+                                       max_approach_penetration_mm=A))
 
 
-def score(gs, rule=None, current=False) -> dict:
-    valid = np.array([g["valid"] if current else accepts(g, *rule) for g in gs], bool)
+def score(gs, valid) -> dict:
     held = np.array([g["held"] for g in gs], bool)
     return {"grasps": len(gs), "valid": float(valid.mean()), "held of valid": float(held[valid].mean())
             if valid.any() else float("nan"), "recall": float(valid[held].mean()) if held.any() else float("nan"),
@@ -53,9 +63,10 @@ def main():
     p.add_argument("--out", default="rule-search")
     args = p.parse_args()
     fit, test = records(args.fit), records(args.test)
+    finger_counts = {name: quiet_hand(name).finger_count for name in {g["hand"] for g in fit + test}}
     grid = []
     for rule in itertools.product(*GRID.values()):
-        s = score(fit, rule)
+        s = score(fit, accepts(fit, rule, finger_counts))
         simplicity = sum(v in (np.inf, 0, 0.0) for v in rule)
         grid.append({"rule": dict(zip(GRID, rule)), **s, "_key": (s["agreement"], simplicity, -s["valid"])})
     grid.sort(key=lambda r: r["_key"], reverse=True)
@@ -64,8 +75,10 @@ def main():
     for label, gs in (("fit", fit), ("test", test)):
         for hand in [*dict.fromkeys(g["hand"] for g in gs), "ALL"]:
             sub = [g for g in gs if hand == "ALL" or g["hand"] == hand]
-            rows.append({"set": label, "hand": hand, "rule": "searched", **score(sub, tuple(best.values()))})
-            rows.append({"set": label, "hand": hand, "rule": "current", **score(sub, current=True)})
+            rows.append({"set": label, "hand": hand, "rule": "searched",
+                         **score(sub, accepts(sub, tuple(best.values()), finger_counts))})
+            rows.append({"set": label, "hand": hand, "rule": "current",
+                         **score(sub, np.array([g["valid"] for g in sub], bool))})
     for r in grid:
         r.pop("_key")
     print("best on the fit files:", best)
