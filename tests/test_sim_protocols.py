@@ -16,7 +16,7 @@ import warpgrasp as wg
 from warpgrasp.errors import OptionsError
 from warpgrasp.grasps import Grasps
 from warpgrasp.sim import PROTOCOLS, SimOptions, validate
-from warpgrasp.sim.drift import WorstDrift
+from warpgrasp.sim.drift import SteadyExit, WorstDrift
 from warpgrasp.sim.protocols import PROTOCOL_FIELDS
 
 TCP_Z = 0.1034
@@ -144,6 +144,45 @@ def test_worst_drift_catches_out_and_back():
             b.update(qpos[1:4], qpos[4:8])
         assert fa == bool(b.failed[0]) and fa
         np.testing.assert_allclose([a.drift[0], a.rotation[0]], [b.drift[0], b.rotation[0]], equal_nan=True)
+
+
+def test_steady_exit_needs_rest_and_room_to_the_limits():
+    ident = np.array([1.0, 0, 0, 0])
+
+    def run(xs, rot_deg=0.0, dt=0.02, window=2.0):
+        """Samples every dt of an object at x = xs[k] (m), turned rot_deg about z; the time steady fired, or None."""
+        track = WorstDrift(np.zeros(3), ident, 0.05, math.radians(15))
+        steady = SteadyExit(span=0.2, speed=0.005, rate=0.05, window=window, margin=2.0)
+        h = math.radians(rot_deg) / 2
+        for k, x in enumerate(xs):
+            qpos = np.array([x, 0.0, 0.0, math.cos(h), 0, 0, math.sin(h)])
+            if track.update_qpos(qpos, 0):
+                return "failed"
+            if steady.update((k + 1) * dt, qpos, 0, track):
+                return round((k + 1) * dt, 3)
+        return None
+
+    assert run([0.002] * 100) == 0.22  # at rest: stops after one span of samples past the first
+    assert run([0.002 + 0.01 * 0.02 * k for k in range(100)]) is None  # moving at 1 cm/s: never steady
+    assert run([0.0499] * 100) == 0.22  # at rest just under the limit: the verdict cannot change any more
+    assert run([0.002] * 100, rot_deg=14.9) == 0.22
+    # creeping at 2 mm/s (under the speed bar): steady only where twice that for the rest of the window stays
+    # under 5 cm: x0 + 0.002 (t - 0.02) + 2 x 0.002 (2 - t) < 0.05 from t = 0.22 s for x0 = 4.2 cm, 0.24 s for 4.25
+    assert run([0.0420 + 0.002 * 0.02 * k for k in range(100)]) == 0.22
+    assert run([0.0425 + 0.002 * 0.02 * k for k in range(100)]) == 0.24
+    assert run([0.0470 + 0.002 * 0.02 * k for k in range(100)]) == "failed"  # it crosses 5 cm, as the full window
+    assert run([float("nan")] * 20) == "failed"
+
+
+def test_steady_exit_keeps_the_verdicts_of_the_cube(jaw, cube):
+    """The held jaw grasp, the 5 mm-off one and the cage: the same verdicts with push windows cut at rest; the held
+    grasp's windows stop early (the drift recorded so far is within a millimetre of the full windows')."""
+    poses = np.stack([jaw_grasp(), jaw_grasp(q=HALF + 0.005), jaw_grasp(q=HALF + 0.015)])
+    full = validate(jaw, cube, poses, device="cpu", options=SimOptions(steady_exit=False))
+    fast = validate(jaw, cube, poses, device="cpu")  # the default
+    assert list(fast.failure) == list(full.failure) and full.success[0]
+    np.testing.assert_allclose(fast.drift[0], full.drift[0], atol=1e-3)
+    assert fast.seconds < full.seconds
 
 
 def test_device_drift_kernel_matches_host_rule():

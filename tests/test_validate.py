@@ -192,6 +192,26 @@ def test_mujoco_warp_agrees_with_c(jaw, cube):
     np.testing.assert_array_equal(c.contact_count > 0, w.contact_count > 0)
 
 
+def test_warp_queue_schedule_matches_c(jaw, cube):
+    """One world per grasp, the directions in turn and finished worlds refilled (warp_schedule="queue", Warp's CPU
+    device without a GPU), with 3 worlds for 5 grasps so that worlds take a second grasp: the same failures,
+    contacts, settled joints and push drifts as MuJoCo C, under the default protocol with steady exit (both
+    backends) and under the GenDexGrasp protocol with full windows."""
+    poses = np.stack([jaw_grasp(), jaw_grasp(q=HALF - 0.015), jaw_grasp(q=HALF + 0.005), jaw_grasp(q=HALF - 0.002),
+                      jaw_grasp(q=HALF + 0.015)])
+    for opt in (SimOptions(), SimOptions(protocol="gendexgrasp", push_time=0.2, steady_exit=False)):
+        c = validate(jaw, cube, poses, device="cpu", options=opt)
+        w = validate(jaw, cube, poses, device="cpu",
+                     options=opt.replace(backend="mujoco_warp", warp_schedule="queue", worlds=3))
+        assert w.backend == "mujoco_warp" and list(c.failure) == list(w.failure)
+        assert c.success[0] and c.success[3] and not c.success[4]
+        np.testing.assert_array_equal(c.contact_count, w.contact_count)
+        ok = np.isfinite(c.settled_q[:, 0])
+        np.testing.assert_allclose(c.settled_q[ok], w.settled_q[ok], atol=5e-4)
+        np.testing.assert_allclose(c.drift[c.success], w.drift[w.success], atol=1e-3)
+        np.testing.assert_array_equal(np.isnan(c.drift), np.isnan(w.drift))
+
+
 def test_warp_stepper_buffers_outlive_calls():
     """Arrays an `after` callback writes come from the stepper (a captured CUDA graph keeps their addresses): the
     same array on every call, and the graphs recorded again when one must be remade."""

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-__all__ = ["WorstDrift", "quat_angle"]
+__all__ = ["WorstDrift", "SteadyExit", "quat_angle"]
 
 
 def quat_angle(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
@@ -65,3 +65,37 @@ class WorstDrift:
         """bool [n]: worst drift or rotation reached its limit, or a sample was not finite."""
         with np.errstate(invalid="ignore"):
             return ~((self.drift < self.max_drift) & (self.rotation < self.max_rotation))
+
+
+class SteadyExit:
+    """Ends a push window early once the object has come to rest in the hand (SimOptions.steady_exit).
+
+    Every drift sample is kept for the last `span` seconds. The object counts as steady when, over that span, it moved
+    slower than `speed` m/s and turned slower than `rate` rad/s, AND `margin` times those rates, kept up for the rest
+    of the window, would still leave the worst drift and rotation under the limits. Under a constant push a grasp
+    that holds comes to rest (a contact inside its friction cone only creeps by the solver's regularisation), while
+    one that slips keeps moving; the bench measures how often the full window's verdict differs (bench/validate.py
+    --levers). kernels/sim.py's queue_sequencer_kernel runs the same rule on the device."""
+
+    def __init__(self, span: float, speed: float, rate: float, window: float, margin: float = 2.0):
+        self.span, self.speed, self.rate, self.window = float(span), float(speed), float(rate), float(window)
+        self.margin = float(margin)
+        self.hist = []  # (t, position [3], quaternion [4]) of the last `span` seconds
+
+    def update(self, t: float, qpos, adr: int, track: "WorstDrift") -> bool:
+        """One sample at time t (s into the window) of the object at qpos[adr:adr + 7]; True = steady, stop here."""
+        p, q = np.array(qpos[adr:adr + 3], dtype=np.float64), np.array(qpos[adr + 3:adr + 7], dtype=np.float64)
+        self.hist.append((t, p, q))
+        while len(self.hist) > 1 and t - self.hist[1][0] >= self.span - 1e-9:
+            self.hist.pop(0)
+        t0, p0, q0 = self.hist[0]
+        if t - t0 < self.span - 1e-9:
+            return False
+        v = float(np.linalg.norm(p - p0)) / (t - t0)
+        w = float(quat_angle(q, q0)) / (t - t0)
+        if not (v < self.speed and w < self.rate):  # NaN is never steady
+            return False
+        left = self.margin * max(0.0, self.window - t)
+        drift = max(track.drift[0], float(np.linalg.norm(p - track.ref_pos[0])) + v * left)
+        rot = max(track.rotation[0], float(quat_angle(q, track.ref_quat[0])) + w * left)
+        return drift < track.max_drift and rot < track.max_rotation

@@ -22,8 +22,8 @@ BACKENDS = ("auto", "mujoco_cpu", "mujoco_warp")
 COLLISIONS = ("auto", "hull", "decomposition")
 DECOMPOSITIONS = ("vhacd", "coacd")
 SQUEEZE = ("pose", "step", "off")
-_STRINGS = ("protocol", "backend", "collision", "decomposition", "solver", "integrator", "cone", "squeeze",
-            "drift_reference", "pregrasp")
+_STRINGS = ("protocol", "warp_schedule", "backend", "collision", "decomposition", "solver", "integrator", "cone",
+            "squeeze", "drift_reference", "pregrasp")
 _TUPLES = ("hand_solref", "hand_solimp")
 
 
@@ -32,9 +32,19 @@ class SimOptions(Options):
     protocol: str = DEFAULT_PROTOCOL  # "dexgraspbench" | "gendexgrasp" (warpgrasp.sim.protocols)
     # --- backend -------------------------------------------------------------------------------------------------
     backend: str = "auto"  # "auto": MuJoCo C on CPU devices, mujoco_warp on CUDA. measured: C is fastest on CPU
-    worlds: int = 3072  # mujoco_warp worlds per launch (6 per grasp, one push direction each)
+    worlds: int = 3072  # mujoco_warp worlds per launch
+    warp_schedule: str = "directions"  # mujoco_warp: "directions" = six worlds per grasp, one push direction each;
+    # "queue" = one world per grasp, the directions in turn, a finished world takes the next grasp (warp_queue.py)
     threads: int = 0  # MuJoCo C: grasps simulated in this many threads (mj_step releases the GIL); 0 = CPU count
     early_exit: bool = True  # stop a grasp at its first failure (the verdict is the same; skipped drifts are NaN)
+    steady_exit: bool = True  # end a push window once the object is at rest (drift.SteadyExit) where directions
+    # run one after another (MuJoCo C; mujoco_warp's "queue"; "directions" runs every window in full). The window's
+    # worst drift / rotation are those up to that time. measured: the full windows' verdict on 768 of 768 planned
+    # grasps (4 hands x 4 untuned YCB objects), 2.6-8.4x faster (bench/validate.py --levers "steady exit")
+    steady_time: float = 0.2  # s over which steady_exit measures the object's motion
+    steady_speed: float = 0.005  # m/s: slower than this (and steady_rate) counts as at rest
+    steady_rate: float = 0.05  # rad/s
+    steady_margin: float = 2.0  # the rates, times this, kept up to the window's end must stay under the limits
     # --- sequence (protocol) ---------------------------------------------------------------------------------------
     dt: float | None = None  # s, MuJoCo timestep
     approach_time: float | None = None  # s pregrasp -> grasp (0: start at the grasp)
@@ -125,13 +135,14 @@ class SimOptions(Options):
                 continue
             if v is None and f.name in ("object_density", "hand_density"):
                 continue
-            if isinstance(v, bool) and f.name not in ("multiccd", "early_exit"):
+            if isinstance(v, bool) and f.name not in ("multiccd", "early_exit", "steady_exit"):
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
             if not isinstance(v, (int, float)) or v != v:
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
         choices = {"backend": BACKENDS, "collision": COLLISIONS, "decomposition": DECOMPOSITIONS,
                    "squeeze": SQUEEZE, "cone": ("elliptic", "pyramidal"),
-                   "drift_reference": ("start", "settled"), "pregrasp": ("grasps", "open")}
+                   "drift_reference": ("start", "settled"), "pregrasp": ("grasps", "open"),
+                   "warp_schedule": ("directions", "queue")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise OptionsError(f"SimOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
@@ -143,7 +154,8 @@ class SimOptions(Options):
                               "worlds", "iterations", "ls_iterations", "relax_time", "relax_gain_scale",
                               "relax_object_mass_scale", "decomposition_max_parts", "decomposition_resolution",
                               "coacd_threshold",
-                              "approach_segments", "check_interval", "tolerance"])
+                              "approach_segments", "check_interval", "tolerance", "steady_time", "steady_speed",
+                              "steady_rate", "steady_margin"])
         check_nonnegative(self, ["threads", "push_accel", "squeeze_prismatic", "squeeze_revolute", "preopen",
                                  "friction", "ke_prismatic", "kd_prismatic", "ke_revolute", "kd_revolute", "armature",
                                  "contact_margin", "contact_distance", "mu_torsional", "mu_rolling", "impratio",

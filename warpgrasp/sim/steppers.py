@@ -87,25 +87,28 @@ class WarpStepper:
         self.buffers[name] = ((shape, dtype), a)
         return a
 
-    def _run(self, n: int, after):
+    def _run(self, n: int, after, each: bool = False):
         for _ in range(n):
             self.mjw.step(self.m, self.d)
-        if after is not None:
+            if each and after is not None:
+                after()
+        if not each and after is not None:
             after()
 
-    def steps(self, n: int, after=None, key=None):
-        """n steps, then after() (its launches are captured with the steps on CUDA; key names that graph)."""
+    def steps(self, n: int, after=None, key=None, each: bool = False):
+        """n steps, then after() (each=True: after every step). On CUDA the steps and after()'s launches are one
+        captured graph, replayed on later calls; key names that graph."""
         wp = self.wp
         with wp.ScopedDevice(self.scene.device):
             if not self.cuda or n <= 0:
-                self._run(n, after)
+                self._run(n, after, each)
                 return
-            gkey = (n, key)
+            gkey = (n, key, each)
             g = self.graphs.get(gkey)
             if g is None:  # first call: run eagerly (this also loads every module), then capture for the next
-                self._run(n, after)
+                self._run(n, after, each)
                 with wp.ScopedCapture() as cap:  # recorded, not executed
-                    self._run(n, after)
+                    self._run(n, after, each)
                 self.graphs[gkey] = cap.graph
                 return
             wp.capture_launch(g)

@@ -14,13 +14,15 @@ Per grasp, in the scene of warpgrasp.sim.scene (wrist frame, gravity off):
    each from the settled state, for up to push_time; the object's displacement and rotation from the reference
    (drift_reference: the start pose or the settled pose) are sampled every check_interval and the WORST sample
    counts; a direction fails when it reaches max_drift or max_rotation ("drift" / "rotation"). With early_exit
-   the grasp stops at its first failure (directions not run are NaN).
+   the grasp stops at its first failure (directions not run are NaN); with steady_exit a window ends once the
+   object is at rest with room to the limits (drift.SteadyExit).
 success = no failure above and a finite simulation ("diverged").
 
 Backends: "mujoco_cpu" steps the one MjModel with mujoco.mj_step, grasps spread over threads, the six directions
-one after another in one MjData from a saved state; "mujoco_warp" runs six worlds per grasp (one direction each,
-the whole sequence), `SimOptions.worlds` worlds per launch, the drift tracked on the device (kernels/sim.py) and
-the step loop replayed as a CUDA graph.
+one after another in one MjData from a saved state; "mujoco_warp" runs, by SimOptions.warp_schedule, six worlds per
+grasp ("directions": one direction each, the whole sequence, every window in full) or one world per grasp ("queue":
+warp_queue.py, the directions in turn as on the CPU, finished worlds refilled), `SimOptions.worlds` worlds per
+launch, the drift tracked on the device (kernels/sim.py) and the step loop replayed as a CUDA graph.
 """
 
 from __future__ import annotations
@@ -35,15 +37,17 @@ import numpy as np
 from ..errors import OptionsError
 from ..grasps import Grasps
 from ..io import atomic_write
-from .drift import WorstDrift
+from .drift import SteadyExit, WorstDrift
+from .sequence import (DIRECTIONS, empty_results, gate_penetration, label_failures, phases, push_failure,
+                       warp_contacts)
 from .options import SimOptions
 from .scene import clear_cache, get_scene, grasp_poses, object_collision_parts, resolve_backend
 from .steppers import map_threads, thread_count, thread_data, warp_stepper
+from .warp_queue import run_warp_queue
 
 __all__ = ["validate", "ValidationReport", "DIRECTIONS", "DIRECTION_NAMES", "FAILURES", "clear_cache",
            "object_collision_parts", "resolve_backend"]
 
-DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64)
 DIRECTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 FAILURES = ("", "penetration", "no contact", "settle drift", "drift", "rotation", "diverged")
 
@@ -150,35 +154,6 @@ def _jsonable(d: dict) -> dict:
 # ---------------------------------------------------------------------------------------------------------------------
 # shared per-grasp plan
 # ---------------------------------------------------------------------------------------------------------------------
-def _segments(total: int, parts: int) -> list[int]:
-    """Split `total` steps into `parts` near-equal runs (no empty run)."""
-    parts = max(1, min(int(parts), total)) if total > 0 else 0
-    edges = [round(j * total / parts) for j in range(parts + 1)]
-    return [b - a for a, b in zip(edges[:-1], edges[1:]) if b > a]
-
-
-def _phases(scene, st):
-    """[(ctrl_from [B, nu], ctrl_to [B, nu], steps per segment)] of the approach and squeeze phases."""
-    opt = scene.opt
-    out = []
-    if scene.approach:
-        out.append((st["ctrl_start"], st["ctrl_grasp"], _segments(opt.approach_steps, opt.approach_segments)))
-    seg = opt.approach_segments if opt.squeeze == "pose" else 1  # "step": one target, as the GenDex test
-    out.append((st["ctrl_grasp"] if scene.approach else st["ctrl_start"], st["ctrl_squeeze"],
-                _segments(opt.settle_steps, seg)))
-    return out
-
-
-def _empty(B, dof):
-    return dict(drift=np.full((B, 6), np.nan), rotation=np.full((B, 6), np.nan), settle_drift=np.full(B, np.nan),
-                contact_count=np.zeros(B, np.int64), settled_q=np.full((B, dof), np.nan), penetration=np.zeros(B),
-                start_penetration=np.zeros(B), failure=np.array([""] * B, dtype=object))
-
-
-def _gate_penetration(opt, depth: float) -> bool:
-    return opt.max_start_penetration > 0 and depth > opt.max_start_penetration
-
-
 # ---------------------------------------------------------------------------------------------------------------------
 # backend: MuJoCo C, stepped directly
 # ---------------------------------------------------------------------------------------------------------------------
@@ -188,8 +163,8 @@ def _run_cpu(scene, st, bar=None):
     opt, m = scene.opt, scene.mj_model
     B = len(st["p_obj"])
     oq = scene.obj_qadr
-    out = _empty(B, len(scene.indep))
-    phases = _phases(scene, st)
+    out = empty_results(B, len(scene.indep))
+    schedule = phases(scene, st)
     n_push, n_check = opt.push_steps, opt.check_steps
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     size = mujoco.mj_stateSize(m, spec)
@@ -210,7 +185,7 @@ def _run_cpu(scene, st, bar=None):
         start_pen = max(pen, depth_at(d, st["qpos_start"][i])[1]) if scene.approach else pen
         out["penetration"][i], out["start_penetration"][i] = pen, start_pen
         fail = ""
-        if _gate_penetration(opt, start_pen):
+        if gate_penetration(opt, start_pen):
             fail = "penetration"
             if opt.early_exit:
                 out["failure"][i] = fail
@@ -220,7 +195,7 @@ def _run_cpu(scene, st, bar=None):
         d.ctrl[:] = st["ctrl_start"][i]
         mujoco.mj_forward(m, d)
         p_start, r_start = d.qpos[oq:oq + 3].copy(), d.qpos[oq + 3:oq + 7].copy()
-        for c_from, c_to, segs in phases:
+        for c_from, c_to, segs in schedule:
             for j, n in enumerate(segs):
                 d.ctrl[:] = c_from[i] + (c_to[i] - c_from[i]) * ((j + 1) / len(segs))
                 mujoco.mj_step(m, d, n)
@@ -250,16 +225,22 @@ def _run_cpu(scene, st, bar=None):
             d.xfrc_applied[:] = 0.0
             d.xfrc_applied[scene.obj_mjbody, 0:3] = f[k]
             track = WorstDrift(ref_p, ref_r, opt.max_drift, opt.max_rotation)
+            steady = SteadyExit(opt.steady_time, opt.steady_speed, opt.steady_rate, n_push * opt.dt,
+                                opt.steady_margin) \
+                if opt.steady_exit else None
             done = 0
             while done < n_push:
                 n = min(n_check, n_push - done)
                 mujoco.mj_step(m, d, n)
                 done += n
-                if track.update_qpos(d.qpos, oq) and opt.early_exit:
+                if track.update_qpos(d.qpos, oq):
+                    if opt.early_exit:
+                        break
+                elif steady is not None and steady.update(done * opt.dt, d.qpos, oq, track):
                     break
             out["drift"][i, k], out["rotation"][i, k] = track.drift[0], track.rotation[0]
             if track.failed[0] and not fail:
-                fail = _push_failure(opt, track.drift[0], track.rotation[0])
+                fail = push_failure(opt, track.drift[0], track.rotation[0])
                 if opt.early_exit:
                     break
         d.xfrc_applied[:] = 0.0
@@ -267,12 +248,6 @@ def _run_cpu(scene, st, bar=None):
 
     map_threads(one, B, thread_count(opt, B), bar)
     return out
-
-
-def _push_failure(opt, drift, rotation) -> str:
-    if not (np.isfinite(drift) and np.isfinite(rotation)):
-        return "diverged"
-    return "drift" if drift >= opt.max_drift else "rotation"
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -288,11 +263,11 @@ def _run_warp(scene, st, worlds: int, bar=None):
     W = worlds
     per_call = W // 6
     oq = scene.obj_qadr
-    out = _empty(B, len(scene.indep))
+    out = empty_results(B, len(scene.indep))
     stepper = warp_stepper(scene, W)
     d = stepper.d
     nbody = scene.mj_model.nbody
-    phases = _phases(scene, st)
+    schedule = phases(scene, st)
     n_push, n_check = opt.push_steps, opt.check_steps
     dev = scene.device
     # the stepper's arrays, not fresh ones: the "track" graph captured by an earlier call writes these addresses
@@ -300,25 +275,14 @@ def _run_warp(scene, st, worlds: int, bar=None):
                        stepper.buffer("track_rot", W))
     f32 = np.float32
 
-    def per_world_contacts(qpos):
-        stepper.reset()
-        d.qpos.assign(qpos.astype(f32))
-        stepper.forward()
-        wid, geom, dist = stepper.contacts()
-        res = np.zeros((W, 2))
-        for w in np.unique(wid):
-            sel = wid == w
-            res[w] = scene.hand_object_contacts(geom[sel, 0], geom[sel, 1], dist[sel])
-        return res
-
     for start in range(0, B, per_call):
         idx = np.arange(start, min(B, start + per_call))
         g = np.repeat(idx, 6)  # grasp of each world
         g = np.concatenate([g, np.full(W - len(g), idx[0])])  # pad unused worlds with a copy
         k = np.tile(np.arange(6), per_call)[:W]
         first = 6 * np.arange(len(idx))  # first world of each grasp
-        pen = per_world_contacts(st["qpos_grasp"][g])[:, 1]
-        spen = np.maximum(pen, per_world_contacts(st["qpos_start"][g])[:, 1]) if scene.approach else pen
+        pen = warp_contacts(scene, stepper, st["qpos_grasp"][g])[:, 1]
+        spen = np.maximum(pen, warp_contacts(scene, stepper, st["qpos_start"][g])[:, 1]) if scene.approach else pen
         out["penetration"][idx], out["start_penetration"][idx] = pen[first], spen[first]
         stepper.reset()
         d.qpos.assign(st["qpos_start"][g].astype(f32))
@@ -327,7 +291,7 @@ def _run_warp(scene, st, worlds: int, bar=None):
         d.xfrc_applied.zero_()
         stepper.forward()
         q_start = d.qpos.numpy().astype(np.float64)
-        for c_from, c_to, segs in phases:
+        for c_from, c_to, segs in schedule:
             for j, n in enumerate(segs):
                 d.ctrl.assign((c_from[g] + (c_to[g] - c_from[g]) * ((j + 1) / len(segs))).astype(f32))
                 stepper.steps(n)
@@ -366,30 +330,7 @@ def _run_warp(scene, st, worlds: int, bar=None):
         d.xfrc_applied.zero_()
         if bar is not None:
             bar.update(len(idx))
-    # failures, in the order the CPU backend meets them
-    for i in range(B):
-        fail = ""
-        if _gate_penetration(opt, out["start_penetration"][i]):
-            fail = "penetration"
-        elif not np.all(np.isfinite(out["settled_q"][i])):
-            fail = "diverged"
-        elif out["contact_count"][i] < opt.min_contacts:
-            fail = "no contact"
-        elif not out["settle_drift"][i] < opt.max_settle_drift:
-            fail = "settle drift"
-        else:
-            with np.errstate(invalid="ignore"):
-                bad = ~((out["drift"][i] < opt.max_drift) & (out["rotation"][i] < opt.max_rotation))
-            if bad.any():
-                kk = int(np.flatnonzero(bad)[0])
-                fail = _push_failure(opt, out["drift"][i, kk], out["rotation"][i, kk])
-                if opt.early_exit:  # what MuJoCo C reports: the directions after the first failure did not run
-                    out["drift"][i, kk + 1:] = out["rotation"][i, kk + 1:] = np.nan
-        out["failure"][i] = fail
-        if fail and opt.early_exit and fail != "drift" and fail != "rotation":
-            out["drift"][i] = out["rotation"][i] = np.nan
-            if fail == "penetration":  # MuJoCo C does not simulate these at all
-                out["contact_count"][i], out["settle_drift"][i], out["settled_q"][i] = 0, np.nan, np.nan
+    label_failures(opt, out)
     return out
 
 
@@ -443,9 +384,14 @@ def validate(hand, obj, grasps, device=None, options: SimOptions | None = None, 
     try:
         if B:
             st = scene.setup(pose, pregrasp, squeeze)
-            res = _run_cpu(scene, st, bar) if backend == "mujoco_cpu" else _run_warp(scene, st, _worlds(opt, B), bar)
+            if backend == "mujoco_cpu":
+                res = _run_cpu(scene, st, bar)
+            elif opt.warp_schedule == "queue":
+                res = run_warp_queue(scene, st, opt.worlds, bar)
+            else:
+                res = _run_warp(scene, st, _worlds(opt, B), bar)
         else:
-            res = _empty(0, hand.dof)
+            res = empty_results(0, hand.dof)
     finally:
         if bar is not None:
             bar.close()
