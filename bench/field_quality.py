@@ -31,10 +31,10 @@ def main():
             opt = wg.PlanOptions(**VARIANTS[name])
             field_s = 0.0
             if opt.object_field:  # build (or load) the field first, so the timing below is the search's
-                from warpgrasp.object_field import object_field
+                from warpgrasp.search import search_field
 
                 t = time.perf_counter()
-                object_field(obj)
+                search_field(obj, opt)
                 field_s = time.perf_counter() - t
             t = time.perf_counter()
             g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)

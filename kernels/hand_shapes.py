@@ -34,6 +34,13 @@ class HandShapes:
     link_bound_centre: wp.array(dtype=wp.vec3)  # [L] m, link frame: centre of a sphere holding the link's shapes
     link_bound_radius: wp.array(dtype=float)  # [L] m (-1 for links without shapes)
     link_pair_mask: wp.array2d(dtype=int)  # [L, L] 1 where link a's points are checked against link b's shapes
+    # signed-distance grids of mesh shapes (shape frame; hand_model.mesh_shape_grids), read in place of the mesh's
+    # BVH by the search's barriers; the final check's depths always query the mesh
+    shape_grid_start: wp.array(dtype=int)  # [S] offset of the shape's nodes in grid_values (-1: no grid)
+    shape_grid_dims: wp.array(dtype=wp.vec3i)  # [S] nodes along x, y, z
+    shape_grid_origin: wp.array(dtype=wp.vec3)  # [S] m, shape frame, node (0, 0, 0)
+    shape_grid_inv_h: wp.array(dtype=float)  # [S] 1 / spacing, 1/m
+    grid_values: wp.array(dtype=wp.vec4)  # every grid's nodes (d m, outward normal), x-major
 
 
 @wp.func
@@ -54,11 +61,57 @@ def adj_mesh_closest_point(mesh: wp.uint64, p: wp.vec3, max_dist: float, adj_ret
 
 
 @wp.func
-def hand_shape_distance(kind: int, size: wp.vec3, mesh: wp.uint64, p: wp.vec3, max_dist: float) -> float:
-    """Signed distance (m) of p (shape frame) to one hand shape; meshes use a constant closest point and give
-    max_dist when nothing lies within it."""
+def grid_closest_point(values: wp.array(dtype=wp.vec4), start: int, dims: wp.vec3i, origin: wp.vec3, inv_h: float,
+                       p: wp.vec3) -> wp.vec4:
+    """Closest point (xyz, shape frame) and side (w: +1 outside, -1 inside) of p from a shape's distance grid:
+    trilinear d and n, closest point p - d n; w = 0 when p lies outside the grid. Zero adjoint, as the mesh
+    query's: with the point held constant, d = side |p - c| has the gradient n."""
+    u = (p - origin) * inv_h
+    if not (u[0] >= 0.0 and u[1] >= 0.0 and u[2] >= 0.0 and u[0] <= float(dims[0] - 1)
+            and u[1] <= float(dims[1] - 1) and u[2] <= float(dims[2] - 1)):
+        return wp.vec4(0.0)
+    i = wp.min(int(wp.floor(u[0])), dims[0] - 2)
+    j = wp.min(int(wp.floor(u[1])), dims[1] - 2)
+    k = wp.min(int(wp.floor(u[2])), dims[2] - 2)
+    fx = u[0] - float(i)
+    fy = u[1] - float(j)
+    fz = u[2] - float(k)
+    sy = dims[2]
+    sx = dims[1] * dims[2]
+    n0 = start + i * sx + j * sy + k
+    c00 = values[n0] * (1.0 - fx) + values[n0 + sx] * fx
+    c10 = values[n0 + sy] * (1.0 - fx) + values[n0 + sx + sy] * fx
+    c01 = values[n0 + 1] * (1.0 - fx) + values[n0 + sx + 1] * fx
+    c11 = values[n0 + sy + 1] * (1.0 - fx) + values[n0 + sx + sy + 1] * fx
+    v = (c00 * (1.0 - fy) + c10 * fy) * (1.0 - fz) + (c01 * (1.0 - fy) + c11 * fy) * fz
+    n = wp.vec3(v[1], v[2], v[3])
+    ln = wp.length(n)
+    if ln < 1.0e-12:
+        return wp.vec4(0.0)
+    n = n / ln
+    c = p - v[0] * n
+    return wp.vec4(c[0], c[1], c[2], wp.where(v[0] < 0.0, -1.0, 1.0))
+
+
+@wp.func_grad(grid_closest_point)
+def adj_grid_closest_point(values: wp.array(dtype=wp.vec4), start: int, dims: wp.vec3i, origin: wp.vec3,
+                           inv_h: float, p: wp.vec3, adj_ret: wp.vec4):
+    pass
+
+
+@wp.func
+def hand_shape_distance(kind: int, size: wp.vec3, mesh: wp.uint64, p: wp.vec3, max_dist: float, grid_start: int,
+                        shapes: HandShapes, s: int) -> float:
+    """Signed distance (m) of p (shape frame) to hand shape s; meshes use a constant closest point (from the shape's
+    grid where grid_start >= 0 and p lies in it, else the mesh's BVH) and give max_dist when nothing lies within
+    it."""
     if kind == SHAPE_MESH:
-        c = mesh_closest_point(mesh, p, max_dist)
+        c = wp.vec4(0.0)
+        if grid_start >= 0:
+            c = grid_closest_point(shapes.grid_values, grid_start, shapes.shape_grid_dims[s],
+                                   shapes.shape_grid_origin[s], shapes.shape_grid_inv_h[s], p)
+        if c[3] == 0.0:
+            c = mesh_closest_point(mesh, p, max_dist)
         if c[3] == 0.0:
             return max_dist
         return c[3] * wp.length(p - wp.vec3(c[0], c[1], c[2]))
@@ -85,6 +138,8 @@ def posed_shape_barrier(
     mesh: wp.uint64,
     bound: float,
     d_hat: float,
+    shapes: HandShapes,
+    s: int,
 ) -> float:
     """barrier(sdf) of a world point x against one shape of a posed link; 0 without an SDF query when the
     shape's bound sphere is farther than d_hat."""
@@ -92,27 +147,29 @@ def posed_shape_barrier(
         return 0.0
     p = wp.transpose(shape_R) * (wp.transpose(link_R) * (x - link_t) - shape_t)
     # 2 * bound + d_hat reaches the surface from any point of the bound sphere, inside or out.
-    return barrier(hand_shape_distance(kind, size, mesh, p, 2.0 * bound + d_hat), d_hat)
+    return barrier(hand_shape_distance(kind, size, mesh, p, 2.0 * bound + d_hat, shapes.shape_grid_start[s],
+                                       shapes, s), d_hat)
 
 
 @wp.func
 def posed_shape_depth(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shape_R: wp.mat33, shape_t: wp.vec3,
-                      kind: int, size: wp.vec3, mesh: wp.uint64, bound: float) -> float:
+                      kind: int, size: wp.vec3, mesh: wp.uint64, bound: float, shapes: HandShapes, s: int) -> float:
     """Depth (m, >= 0) of world point x inside one shape of a posed link (0 outside its bound sphere)."""
     centre = link_t + link_R * shape_t
     if wp.length(x - centre) < bound:
         local = wp.transpose(link_R * shape_R) * (x - centre)
-        return wp.max(0.0, -hand_shape_distance(kind, size, mesh, local, bound))
+        return wp.max(0.0, -hand_shape_distance(kind, size, mesh, local, bound, -1, shapes, s))  # exact: checks
     return 0.0
 
 
 @wp.func
 def posed_shape_linear(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shape_R: wp.mat33, shape_t: wp.vec3,
-                       kind: int, size: wp.vec3, mesh: wp.uint64, bound: float, margin: float) -> float:
+                       kind: int, size: wp.vec3, mesh: wp.uint64, bound: float, margin: float, shapes: HandShapes,
+                       s: int) -> float:
     """relu(margin - sdf) (m) of world point x against one shape of a posed link (0 beyond its bound sphere)."""
     if wp.length(x - (link_t + link_R * shape_t)) <= bound + margin:
         p = wp.transpose(shape_R) * (wp.transpose(link_R) * (x - link_t) - shape_t)
-        d = hand_shape_distance(kind, size, mesh, p, 2.0 * bound + margin)
+        d = hand_shape_distance(kind, size, mesh, p, 2.0 * bound + margin, shapes.shape_grid_start[s], shapes, s)
         if d < margin:
             return margin - d
     return 0.0
@@ -147,19 +204,19 @@ def accumulate_hand_shapes(
                 if mode == SHAPES_BARRIER:
                     e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
                                             shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
-                                            shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach)
+                                            shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach, shapes, s)
                     if e > 0.0:
                         wp.atomic_add(out, b, weight * e)
                 elif mode == SHAPES_DEPTH:
                     depth = posed_shape_depth(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
                                               shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
-                                              shapes.shape_mesh[s], shapes.shape_bound_radius[s])
+                                              shapes.shape_mesh[s], shapes.shape_bound_radius[s], shapes, s)
                     if depth > 0.0:
                         wp.atomic_max(out, b, depth)
                 else:
                     e = posed_shape_linear(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
                                            shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
-                                           shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach)
+                                           shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach, shapes, s)
                     if e > 0.0:
                         wp.atomic_add(out, b, weight * e)
 
@@ -180,3 +237,33 @@ def replay_accumulate_hand_shapes(
     # The backward pass replays a kernel's forward calls; the loop's only effect is the atomic update of out,
     # which must not happen twice (the adjoint below recomputes what it needs itself).
     pass
+
+
+@wp.kernel(enable_backward=False)
+def mesh_grid_kernel(
+    mesh: wp.uint64,
+    origin: wp.vec3,
+    h: float,
+    ny: int,
+    nz: int,
+    max_dist: float,
+    # outputs
+    values_out: wp.array(dtype=wp.vec4),
+):
+    """Nodes of one mesh shape's distance grid: vec4(signed distance m, outward unit normal) at origin + h (i, j, k),
+    node = (i ny + j) nz + k, from the mesh's BVH (winding-number sign; the face normal on the surface)."""
+    node = wp.tid()
+    i = node // (ny * nz)
+    j = (node // nz) % ny
+    k = node % nz
+    p = origin + h * wp.vec3(float(i), float(j), float(k))
+    q = wp.mesh_query_point_sign_winding_number(mesh, p, max_dist)
+    if not q.result:
+        values_out[node] = wp.vec4(max_dist, 0.0, 0.0, 0.0)
+        return
+    v = p - wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+    d = wp.length(v)
+    n = wp.mesh_eval_face_normal(mesh, q.face)
+    if d > 1.0e-9:
+        n = q.sign * v / d
+    values_out[node] = wp.vec4(q.sign * d, n[0], n[1], n[2])

@@ -4,6 +4,7 @@ float64 central differences of the numpy pipeline with the matching constants he
 
 import os
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -19,12 +20,14 @@ from warpgrasp import energy_reference as ref  # noqa: E402
 from warpgrasp.kernels import barriers as kb  # noqa: E402
 from warpgrasp.kernels import energies as ke  # noqa: E402
 from warpgrasp.kernels import matching as km  # noqa: E402
+from warpgrasp.kernels.hand_shapes import HandShapes, hand_shape_distance  # noqa: E402
 from warpgrasp.kinematics import forward_kinematics, transform_samples  # noqa: E402
 from warpgrasp.rotations import matrix_to_r6, random_rotations  # noqa: E402
+from conftest import panda_urdf  # noqa: E402
 
 DEV = "cpu"
 HAND_URDF = os.path.join(os.path.dirname(__file__), "data", "energy_hand", "hand.urdf")
-PANDA_URDF = "/work/venv/lib/python3.11/site-packages/pybullet_data/franka_panda/panda.urdf"
+PANDA_URDF = panda_urdf() or ""  # pybullet_data's, wherever it is installed
 HAND_SPEC = dict(
     palm_link="palm", approach_axis=[0, 0, 1], palm_offset=[0.01, 0.05],
     contact_links=["palm", "finger_a", "finger_b", "finger_b_tip"],
@@ -577,7 +580,7 @@ def test_panda_mesh_hand():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # no spec.yaml: inferred fields
-        panda = warpgrasp.load_hand(PANDA_URDF, device=DEV)
+        panda = warpgrasp.load_hand(PANDA_URDF, device=DEV, mesh_grids=False)  # exact, as the reference
     can = warpgrasp.load_object("can", device=DEV)
     rng = np.random.default_rng(10)
     pose = np.zeros((B, panda.pose_size))
@@ -620,3 +623,66 @@ def test_panda_mesh_hand():
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     fd = (f(pose + FD_EPS * v) - f(pose - FD_EPS * v)) / (2 * FD_EPS)
     np.testing.assert_allclose(np.sum(g * v, axis=1), fd, rtol=1e-3, atol=1e-6 * np.abs(fd).max())
+
+
+@wp.kernel
+def _shape_distance_kernel(shapes: HandShapes, s: int, points: wp.array(dtype=wp.vec3), use_grid: int,
+                           out: wp.array(dtype=float)):
+    i = wp.tid()
+    start = wp.where(use_grid != 0, shapes.shape_grid_start[s], -1)
+    out[i] = hand_shape_distance(shapes.shape_type[s], shapes.shape_size[s], shapes.shape_mesh[s], points[i], 1.0,
+                                 start, shapes, s)
+
+
+@pytest.mark.skipif(not os.path.isfile(PANDA_URDF), reason="pybullet_data panda not installed")
+def test_mesh_shape_grids_match_the_meshes():
+    """Mesh hands (issue 17): the distance grids of the Panda's mesh shapes give the signed distance of the mesh's
+    BVH query within 0.5 mm (p99) at points 3 mm inside to 12 mm outside the surface, and the object -> hand
+    barrier with grids stays within 5% of the exact one with a gradient pointing the same way."""
+    import trimesh
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        panda = warpgrasp.load_hand(PANDA_URDF, device=DEV)
+        exact = warpgrasp.load_hand(PANDA_URDF, device=DEV, mesh_grids=False)
+    starts = panda.shapes.shape_grid_start.numpy()
+    mesh_shapes = [s for s, sh in enumerate(panda.description.shapes) if sh.kind == "mesh"]
+    assert mesh_shapes and all(starts[s] >= 0 for s in mesh_shapes)
+    assert np.all(exact.shapes.shape_grid_start.numpy() == -1)
+    rng = np.random.default_rng(3)
+    for s in mesh_shapes[:4]:
+        sh = panda.description.shapes[s]
+        m = trimesh.Trimesh(sh.vertices, sh.faces, process=False)
+        pts, face = trimesh.sample.sample_surface(m, 400, seed=int(s))
+        pts = pts + m.face_normals[face] * rng.uniform(-0.003, 0.012, size=(len(pts), 1))
+        p = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=DEV)
+        d = {}
+        for use in (0, 1):
+            out = wp.zeros(len(pts), dtype=float, device=DEV)
+            wp.launch(_shape_distance_kernel, dim=len(pts), device=DEV, inputs=[panda.shapes, s, p, use],
+                      outputs=[out])
+            d[use] = out.numpy()
+        err = np.abs(d[1] - d[0])
+        assert np.percentile(err, 99) < 5e-4 and err.max() < 2e-3, (s, np.percentile(err, 99), err.max())
+
+    can = warpgrasp.load_object("can", device=DEV)
+    pose = np.zeros((B, panda.pose_size))
+    pose[:, 3], pose[:, 7] = 1.0, 1.0
+    pose[:, 9:] = panda.open_q
+    R, t = ref.link_frames(panda, pose)
+    pose[:, :3] = -t[:, panda.palm_link] + rng.normal(scale=0.03, size=(B, 3))
+    op_w = wp.array(can.surface_points.numpy()[::4], dtype=wp.vec3, device=DEV)
+    res = {}
+    for name, h in (("grid", panda), ("exact", exact)):
+        def energy_fn(p, lr, lp, h=h):
+            e = zeros(B)
+            wp.launch(ke.object_hand_barrier_kernel, dim=(B, op_w.shape[0]), device=DEV,
+                      inputs=[lr, lp, op_w, h.shapes, 0.01, 1.0], outputs=[e])
+            return e
+
+        res[name] = run_with_grad(h, pose, energy_fn)
+    (eg, gg), (ee, ge) = res["grid"], res["exact"]
+    assert np.all(ee > 0)
+    np.testing.assert_allclose(eg, ee, rtol=0.05)
+    cos = np.sum(gg * ge, axis=1) / (np.linalg.norm(gg, axis=1) * np.linalg.norm(ge, axis=1))
+    assert np.all(cos > 0.95), cos

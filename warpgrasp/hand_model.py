@@ -12,6 +12,7 @@ from .devices import resolve_device
 from .errors import HandDescriptionError, HandSpecError
 from .hand_description import HandDescription, read_description
 from .hand_geometry import link_fk_numpy, shape_mesh, shape_sdf_numpy
+from .hand_grids import mesh_shape_grids, no_grids
 from .hand_spec import build_spec, find_spec_file, read_spec, warn_inferred
 from .sampling import sample_surface_fps
 from .kernels.contact_map import group_starts
@@ -66,12 +67,14 @@ def _find_description(name_or_path: str):
     return p, find_spec_file(p)
 
 
-def load_hand(name_or_path, spec=None, device=None) -> HandModel:
+def load_hand(name_or_path, spec=None, device=None, mesh_grids: bool = True) -> HandModel:
     """Load a shipped hand by name ("barrett"), or a URDF / MJCF file, or a folder / spec.yaml.
 
     spec: optional path of a spec.yaml or a dict with spec keys, overriding the one found beside the file.
     Without any spec the fields are inferred and a warning says which (see README, "Hand spec").
     device: Warp device; None picks Warp's default.
+    mesh_grids: the search's barriers read mesh shapes from signed-distance grids (warpgrasp.hand_grids; built
+    here, ~1 s per 10 meshes on a CPU); False queries the meshes' BVHs everywhere.
     """
     device = resolve_device(device)
     desc_path, spec_path = _find_description(name_or_path)
@@ -89,10 +92,10 @@ def load_hand(name_or_path, spec=None, device=None) -> HandModel:
             raise HandSpecError(f"{spec_path}: no 'description' key naming the URDF / MJCF file")
         desc_path = os.path.join(os.path.dirname(os.path.abspath(spec_path)), raw["description"])
     desc = read_description(desc_path)
-    return _build(desc, raw, spec_path or desc.path, device)
+    return _build(desc, raw, spec_path or desc.path, device, mesh_grids)
 
 
-def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandModel:
+def _build(desc: HandDescription, raw: dict, source: str, device: str, mesh_grids: bool = True) -> HandModel:
     dof_joints = [j for j in desc.joints if j.kind != "fixed" and j.mimic is None]
     if not dof_joints:
         raise HandDescriptionError(f"{desc.path}: the hand has no movable joints (all {len(desc.joints)} joints are "
@@ -129,7 +132,7 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
                             "so there are no surface points to plan with")
 
     desc.shapes.sort(key=lambda sh: sh.link)  # stable: per-link shape ranges for link-level culling
-    shape_mesh_ids, keep = [], []
+    shape_mesh_ids, keep, meshes = [], [], []
     for s in desc.shapes:
         if s.kind == "mesh":
             m = wp.Mesh(points=wp.array(s.vertices.astype(np.float32), dtype=wp.vec3, device=device),
@@ -139,6 +142,8 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
             shape_mesh_ids.append(m.id)
         else:
             shape_mesh_ids.append(0)
+        meshes.append(m if s.kind == "mesh" else None)
+    grids = mesh_shape_grids(desc.shapes, meshes, device) if mesh_grids else no_grids(len(desc.shapes), device)
 
     def arr(values, dtype):
         a = np.asarray(values)
@@ -188,18 +193,23 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str) -> HandMo
         collision_normal_local=arr(collision[2], wp.vec3),
         **shape_arrays,
         check_link=arr(check[0], int), check_local=arr(check[1], wp.vec3), check_normal_local=arr(check[2], wp.vec3),
-        self_collision_mask=mask, shapes=hand_shapes(shape_arrays, wp.array(mask, dtype=int, device=device)),
+        self_collision_mask=mask, shapes=hand_shapes(shape_arrays, wp.array(mask, dtype=int, device=device), grids),
         link_finger=link_finger, finger_count=int(link_finger.max() + 1),
         _keep_alive=tuple(keep),
     )
 
 
-def hand_shapes(shape_arrays: dict, link_pair_mask: wp.array) -> HandShapes:
-    """The HandShapes struct the collision kernels take, from the shape / link arrays and a pair mask [L, L]."""
+def hand_shapes(shape_arrays: dict, link_pair_mask: wp.array, grids: dict | None = None) -> HandShapes:
+    """The HandShapes struct the collision kernels take, from the shape / link arrays, a pair mask [L, L] and the
+    mesh shapes' distance grids (warpgrasp.hand_grids; None: none, every mesh query goes to the BVH)."""
     shapes = HandShapes()
     for name, value in shape_arrays.items():
         setattr(shapes, name, value)
     shapes.link_pair_mask = link_pair_mask
+    if grids is None:
+        grids = no_grids(shape_arrays["shape_type"].shape[0], link_pair_mask.device)
+    for name, value in grids.items():
+        setattr(shapes, name, value)
     return shapes
 
 

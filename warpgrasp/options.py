@@ -106,8 +106,9 @@ class PlanOptions(Options):
     # Issue 17 item 4: Warp's CPU launches use one thread; it releases the GIL inside a launch, so threads scale
     # object field (issue 17 item 1; Lightning Grasp's precomputed contact fields): the search's matching and
     # collision barrier read a signed-distance + normal grid (warpgrasp.object_field, cached on disk) instead of
-    # BVH queries; the final check always queries the full mesh
-    object_field: bool = False
+    # BVH queries; the final check always queries the full mesh. measured (bench/field_quality.py, CPU, 4 hands x 4
+    # untuned objects, 384 planned grasps each way): held 294 vs 295, valid 20 vs 15, 1.45x faster than the BVH
+    object_field: bool = True
     field_spacing: float = 0.0015  # m, fine grid: distance error p99 0.26 mm on the 16k-face YCB soup can
     # (bench/results/field-accuracy-cpu-*.json); 1.5 mm keeps the dense grid at ~10 MB for a 10 cm object
     field_band: float = 0.025  # m the fine grid reaches past the bounding box (> collision_query_distance)

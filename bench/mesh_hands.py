@@ -1,0 +1,113 @@
+"""Mesh hands against the same hand built from primitives (issue 17, "mesh hands": at most 1.5x).
+
+    python bench/mesh_hands.py [--hands FILE ...] [--object 005_tomato_soup_can] [--batch 16] [--device cpu]
+
+Per third-party hand file (default: robosuite-models' Schunk SVH MJCF, 15 mesh shapes, and pybullet's Franka Panda
+URDF), three variants of the SAME description, same seeds:
+- "mesh, BVH": mesh shapes queried through their BVHs everywhere (load_hand(mesh_grids=False), the code before);
+- "mesh, grids": the search reads each mesh's signed-distance grid (warpgrasp.hand_grids; the default);
+- "boxes": every mesh shape replaced by its bounding box in the shape frame (the same hand from primitives).
+Planning seconds are the second of two identical calls (the first compiles); valid counts use the default rule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from common import machine, markdown, quiet_object, save  # noqa: E402
+
+
+def default_hands() -> list:
+    import importlib.util
+
+    out = []
+    for package, parts in (("robosuite_models", ("assets", "grippers", "schunk_svh_right_hand.xml")),
+                           ("pybullet_data", ("franka_panda", "panda.urdf"))):
+        spec = importlib.util.find_spec(package)
+        if spec is not None and spec.submodule_search_locations:
+            path = os.path.join(list(spec.submodule_search_locations)[0], *parts)
+            if os.path.exists(path):
+                out.append(path)
+    return out
+
+
+def boxed(desc):
+    """A copy of the description with every mesh shape replaced by its bounding box (shape frame)."""
+    desc = copy.deepcopy(desc)
+    for s in desc.shapes:
+        if s.kind != "mesh":
+            continue
+        lo, hi = s.vertices.min(axis=0), s.vertices.max(axis=0)
+        shift = np.eye(4)
+        shift[:3, 3] = (lo + hi) / 2
+        s.kind, s.xform, s.size = "box", s.xform @ shift, np.maximum((hi - lo) / 2, 1e-4)
+        s.vertices = s.faces = None
+    return desc
+
+
+def load_variant(path: str, variant: str, device: str):
+    import warpgrasp as wg
+    from warpgrasp.hand_description import read_description
+    from warpgrasp.hand_model import _build
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no spec beside third-party files: inferred fields
+        if variant == "boxes":
+            return _build(boxed(read_description(path)), {}, path, device)
+        return wg.load_hand(path, device=device, mesh_grids=variant == "mesh, grids")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--hands", nargs="+", default=None, help="URDF / MJCF files (default: see the docstring)")
+    p.add_argument("--object", default="005_tomato_soup_can")
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="mesh-hands")
+    args = p.parse_args(argv)
+
+    import warp as wp
+
+    wp.config.quiet = True
+    import warpgrasp as wg
+
+    obj = quiet_object(args.object, args.device)
+    rows = []
+    for path in args.hands or default_hands():
+        for variant in ("mesh, BVH", "mesh, grids", "boxes"):
+            t = time.perf_counter()
+            hand = load_variant(path, variant, args.device)
+            load_s = time.perf_counter() - t
+            wg.plan(hand, obj, args.batch, seed=args.seed)  # compile
+            t = time.perf_counter()
+            g = wg.plan(hand, obj, args.batch, seed=args.seed)
+            sec = time.perf_counter() - t
+            kinds = {}
+            for s in hand.description.shapes:
+                kinds[s.kind] = kinds.get(s.kind, 0) + 1
+            rows.append({"hand": os.path.basename(path), "variant": variant, "dof": hand.dof, "shapes": kinds,
+                         "batch": args.batch, "load_s": load_s, "plan_s": sec, "grasps_per_s": args.batch / sec,
+                         "valid": int(g.valid.sum())})
+            print({k: v for k, v in rows[-1].items()}, file=sys.stderr, flush=True)
+        base = next(r for r in rows[-3:] if r["variant"] == "boxes")
+        for r in rows[-3:]:
+            r["cost_vs_boxes"] = r["plan_s"] / base["plan_s"]
+        save(args.out, args.device, {"machine": machine(args.device), "args": vars(args), "rows": rows})
+    print(markdown(rows, ["hand", "variant", "dof", "batch", "plan_s", "grasps_per_s", "valid", "cost_vs_boxes"]))
+    print(f"wrote {save(args.out, args.device, {'machine': machine(args.device), 'args': vars(args), 'rows': rows})}",
+          file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
