@@ -168,6 +168,13 @@ def test_cli_validate_end_to_end(jaw, tmp_path, capsys):
     assert args.func(args) == 0
     d = json.loads(open(report_file).read())
     assert d["options"]["push_time"] == 1.0 and [g["success"] for g in d["grasps"]] == [True, False]
+    assert d["options"]["steady_exit"] is True  # the default
+    # --full-windows: every window runs to its end; the same verdicts
+    args = p.parse_args(["validate", "--hand", "parallel_jaw", "--object", "cube", "--grasps", grasp_file,
+                         "--report", report_file, "--full-windows"])
+    assert args.func(args) == 0
+    d = json.loads(open(report_file).read())
+    assert d["options"]["steady_exit"] is False and [g["success"] for g in d["grasps"]] == [True, False]
 
 
 @pytest.mark.skipif(not (os.environ.get("WARPGRASP_SLOW") or __import__("warp").get_cuda_device_count() > 0),

@@ -29,6 +29,10 @@ def cmd_validate(args) -> int:
         kw["backend"] = args.backend
     if args.push_time is not None:
         kw["push_time"] = args.push_time
+    if args.full_windows:
+        kw["steady_exit"] = False
+    if args.warp_schedule is not None:
+        kw["warp_schedule"] = args.warp_schedule
     opt = SimOptions(**kw)
     report = validate(hand, obj, grasps, device=device, options=opt, progress=args.progress)
     report.save_json(args.report)
@@ -57,6 +61,12 @@ def register(subparsers) -> None:
     v.add_argument("--push-time", type=float, default=None,
                    help="seconds per push direction (default: the protocol's, 2 s for dexgraspbench); 1 s agreed "
                         "with the 2 s verdicts on 158 of 160 Allegro grasps (README, shake-test levers)")
+    v.add_argument("--full-windows", action="store_true",
+                   help="run every push window to its end (default: a window ends once the object is at rest; the "
+                        "full windows' verdict on 768 of 768 planned grasps, README 'Steady exit')")
+    v.add_argument("--warp-schedule", default=None, choices=["directions", "queue"],
+                   help="mujoco_warp: six worlds per grasp (directions, default) or one world per grasp with the "
+                        "directions in turn (queue)")
     v.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     v.add_argument("--progress", action="store_true", help="show a progress bar")
     v.set_defaults(func=cmd_validate)
