@@ -141,3 +141,22 @@ def test_a_planned_jaw_grasp_is_judged_by_the_wrench_test():
     assert g.valid.any()
     assert np.all(w[g.valid] >= wg.PlanOptions().min_wrench_resistance)
     assert np.all(g.terms["contact_fingers"][g.valid] == 2)  # both fingers touch the box
+
+
+def test_measure_without_depths_keeps_the_contacts():
+    """measure(depths=False), as the squeeze refinement's scan calls it: the same contacts and wrench scores as
+    with the penetration queries, and NaN penetrations (never a made-up 0)."""
+    from warpgrasp.checks import measure
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hand = wg.load_hand("parallel_jaw", device="cpu")
+        cube = wg.load_object("cube", device="cpu")
+    q = [0.025, 0.030, 0.010]  # touching, 5 mm off, sunk 1.5 cm
+    pose = np.array([[0.0, 0.0, -0.1034, 1, 0, 0, 0, 1, 0, x] for x in q])
+    opt = wg.PlanOptions()
+    full, fast = measure(hand, cube, pose, opt), measure(hand, cube, pose, opt, depths=False)
+    for k in ("contact_count", "contact_fingers", "touching_fingers", "opposition", "wrench_resistance"):
+        np.testing.assert_array_equal(full[k], fast[k], err_msg=k)
+    assert np.all(np.isnan(fast["penetration_mm"])) and np.all(np.isnan(fast["self_penetration_mm"]))
+    assert full["penetration_mm"][2] > 10.0 and full["penetration_mm"][1] == 0.0

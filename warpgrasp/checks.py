@@ -36,9 +36,10 @@ def final_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options=Non
     return measure(hand, obj, check_pose(hand, pose), options or PlanOptions())
 
 
-def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> dict:
+def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bool = True) -> dict:
     """final_check of poses that are already validated (float [B, D] of this hand): the planner's own seeds and
-    results skip check_pose. Returns numpy arrays [B]:
+    results skip check_pose. depths=False skips the penetration queries (penetration_mm and self_penetration_mm are
+    NaN) for callers that read only the contacts. Returns numpy arrays [B]:
 
     penetration_mm: deepest of hand-in-object and object-in-hand; self_penetration_mm;
     contact_count: links with a surface sample within opt.contact_distance of the object (inside counts);
@@ -65,9 +66,10 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> dict:
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
         dense, _ = transform_samples(hand, link_rot, link_pos, "check")
         surf, _ = transform_samples(hand, link_rot, link_pos, "surface")
-        depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
-        check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
-                                         float(2.0 * obj.extent), depth_h, depth_o, depth_s)
+        if depths:
+            depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
+            check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
+                                             float(2.0 * obj.extent), depth_h, depth_o, depth_s)
         samples, normal_sum, point_sum = check_kernels.links_in_contact(hand, obj, opt.contact_distance, surf)
         residual = wp.zeros((B, 6), dtype=float, device=d)
         violation = wp.zeros((B, 6), dtype=float, device=d)
@@ -77,8 +79,9 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> dict:
                                                opt.wrench_sweeps, residual, violation)
         touching = samples.numpy() > 0
         out["opposition"].append(opposition(normal_sum.numpy()))
-        out["penetration_mm"].append(1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()))
-        out["self_penetration_mm"].append(1e3 * depth_s.numpy())
+        nan = np.full(B, np.nan)
+        out["penetration_mm"].append(1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()) if depths else nan)
+        out["self_penetration_mm"].append(1e3 * depth_s.numpy() if depths else nan)
         out["contact_count"].append(touching.sum(axis=1))
         fingers = touching.astype(np.int64) @ finger_of > 0  # [B, F]
         out["contact_fingers"].append(fingers.sum(axis=1))

@@ -73,8 +73,8 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
             p[:, 9 + dofs] += t[:, None] * delta[rows]
             return p
 
-        def touches(p):
-            chk = measure(hand, obj, p, chk_opt)
+        def touches(p, depths=False):  # the scan and bisection read contacts only: no penetration queries
+            chk = measure(hand, obj, p, chk_opt, depths=depths)
             return (chk["touching_fingers"] & bit) == bit, chk  # every finger of the group touches
 
         # coarse scan for the first fraction that touches (inside counts as touching) ...
@@ -98,7 +98,7 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
         if len(rows) == 0:
             continue
         final = at(hi[rows], rows)
-        _, chk = touches(final)
+        _, chk = touches(final, depths=True)
         limit = np.maximum(base["penetration_mm"][todo[rows]], opt.squeeze_refine_penetration_mm)
         self_limit = np.maximum(base["self_penetration_mm"][todo[rows]], opt.max_self_penetration_mm)
         ok = (chk["penetration_mm"] <= limit) & (chk["self_penetration_mm"] <= self_limit)
