@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     import warpgrasp as wg
 
     obj = quiet_object(args.object, args.device)
-    rows = []
+    rows, written = [], None
     for path in args.hands or default_hands():
         for variant in ("mesh, BVH", "mesh, grids", "boxes"):
             t = time.perf_counter()
@@ -102,10 +102,9 @@ def main(argv=None) -> int:
         base = next(r for r in rows[-3:] if r["variant"] == "boxes")
         for r in rows[-3:]:
             r["cost_vs_boxes"] = r["plan_s"] / base["plan_s"]
-        save(args.out, args.device, {"machine": machine(args.device), "args": vars(args), "rows": rows})
+        written = save(args.out, args.device, {"machine": machine(args.device), "args": vars(args), "rows": rows})
     print(markdown(rows, ["hand", "variant", "dof", "batch", "plan_s", "grasps_per_s", "valid", "cost_vs_boxes"]))
-    print(f"wrote {save(args.out, args.device, {'machine': machine(args.device), 'args': vars(args), 'rows': rows})}",
-          file=sys.stderr)
+    print(f"wrote {written}" if written else "no hand file found (robosuite-models / pybullet_data)", file=sys.stderr)
     return 0
 
 

@@ -100,22 +100,24 @@ def adj_grid_closest_point(values: wp.array(dtype=wp.vec4), start: int, dims: wp
 
 
 @wp.func
-def hand_shape_distance(kind: int, size: wp.vec3, mesh: wp.uint64, p: wp.vec3, max_dist: float, grid_start: int,
-                        shapes: HandShapes, s: int) -> float:
+def hand_shape_distance(shapes: HandShapes, s: int, p: wp.vec3, max_dist: float, use_grid: bool) -> float:
     """Signed distance (m) of p (shape frame) to hand shape s; meshes use a constant closest point (from the shape's
-    grid where grid_start >= 0 and p lies in it, else the mesh's BVH) and give max_dist when nothing lies within
-    it."""
+    grid where use_grid, it has one and p lies in it, else the mesh's BVH) and give max_dist when nothing lies
+    within it."""
+    kind = shapes.shape_type[s]
+    mesh = shapes.shape_mesh[s]
     if kind == SHAPE_MESH:
         c = wp.vec4(0.0)
-        if grid_start >= 0:
-            c = grid_closest_point(shapes.grid_values, grid_start, shapes.shape_grid_dims[s],
-                                   shapes.shape_grid_origin[s], shapes.shape_grid_inv_h[s], p)
+        start = shapes.shape_grid_start[s]
+        if use_grid and start >= 0:
+            c = grid_closest_point(shapes.grid_values, start, shapes.shape_grid_dims[s], shapes.shape_grid_origin[s],
+                                   shapes.shape_grid_inv_h[s], p)
         if c[3] == 0.0:
             c = mesh_closest_point(mesh, p, max_dist)
         if c[3] == 0.0:
             return max_dist
         return c[3] * wp.length(p - wp.vec3(c[0], c[1], c[2]))
-    return shape_sdf(kind, size, mesh, p, max_dist)
+    return shape_sdf(kind, shapes.shape_size[s], mesh, p, max_dist)
 
 
 @wp.func
@@ -127,49 +129,40 @@ def near_link(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, centre: wp.vec3, ra
 
 
 @wp.func
-def posed_shape_barrier(
-    x: wp.vec3,
-    link_R: wp.mat33,
-    link_t: wp.vec3,
-    shape_R: wp.mat33,
-    shape_t: wp.vec3,
-    kind: int,
-    size: wp.vec3,
-    mesh: wp.uint64,
-    bound: float,
-    d_hat: float,
-    shapes: HandShapes,
-    s: int,
-) -> float:
-    """barrier(sdf) of a world point x against one shape of a posed link; 0 without an SDF query when the
+def posed_shape_barrier(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shapes: HandShapes, s: int,
+                        d_hat: float) -> float:
+    """barrier(sdf) of a world point x against shape s of a posed link; 0 without an SDF query when the
     shape's bound sphere is farther than d_hat."""
+    shape_t = shapes.shape_pos[s]
+    bound = shapes.shape_bound_radius[s]
     if wp.length(x - (link_t + link_R * shape_t)) > bound + d_hat:
         return 0.0
-    p = wp.transpose(shape_R) * (wp.transpose(link_R) * (x - link_t) - shape_t)
+    p = wp.transpose(shapes.shape_rot[s]) * (wp.transpose(link_R) * (x - link_t) - shape_t)
     # 2 * bound + d_hat reaches the surface from any point of the bound sphere, inside or out.
-    return barrier(hand_shape_distance(kind, size, mesh, p, 2.0 * bound + d_hat, shapes.shape_grid_start[s],
-                                       shapes, s), d_hat)
+    return barrier(hand_shape_distance(shapes, s, p, 2.0 * bound + d_hat, True), d_hat)
 
 
 @wp.func
-def posed_shape_depth(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shape_R: wp.mat33, shape_t: wp.vec3,
-                      kind: int, size: wp.vec3, mesh: wp.uint64, bound: float, shapes: HandShapes, s: int) -> float:
-    """Depth (m, >= 0) of world point x inside one shape of a posed link (0 outside its bound sphere)."""
-    centre = link_t + link_R * shape_t
+def posed_shape_depth(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shapes: HandShapes, s: int) -> float:
+    """Depth (m, >= 0) of world point x inside shape s of a posed link (0 outside its bound sphere); exact (no
+    grids): the checks read it."""
+    centre = link_t + link_R * shapes.shape_pos[s]
+    bound = shapes.shape_bound_radius[s]
     if wp.length(x - centre) < bound:
-        local = wp.transpose(link_R * shape_R) * (x - centre)
-        return wp.max(0.0, -hand_shape_distance(kind, size, mesh, local, bound, -1, shapes, s))  # exact: checks
+        local = wp.transpose(link_R * shapes.shape_rot[s]) * (x - centre)
+        return wp.max(0.0, -hand_shape_distance(shapes, s, local, bound, False))
     return 0.0
 
 
 @wp.func
-def posed_shape_linear(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shape_R: wp.mat33, shape_t: wp.vec3,
-                       kind: int, size: wp.vec3, mesh: wp.uint64, bound: float, margin: float, shapes: HandShapes,
-                       s: int) -> float:
-    """relu(margin - sdf) (m) of world point x against one shape of a posed link (0 beyond its bound sphere)."""
+def posed_shape_linear(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shapes: HandShapes, s: int,
+                       margin: float) -> float:
+    """relu(margin - sdf) (m) of world point x against shape s of a posed link (0 beyond its bound sphere)."""
+    shape_t = shapes.shape_pos[s]
+    bound = shapes.shape_bound_radius[s]
     if wp.length(x - (link_t + link_R * shape_t)) <= bound + margin:
-        p = wp.transpose(shape_R) * (wp.transpose(link_R) * (x - link_t) - shape_t)
-        d = hand_shape_distance(kind, size, mesh, p, 2.0 * bound + margin, shapes.shape_grid_start[s], shapes, s)
+        p = wp.transpose(shapes.shape_rot[s]) * (wp.transpose(link_R) * (x - link_t) - shape_t)
+        d = hand_shape_distance(shapes, s, p, 2.0 * bound + margin, True)
         if d < margin:
             return margin - d
     return 0.0
@@ -202,21 +195,15 @@ def accumulate_hand_shapes(
                                  shapes.link_bound_radius[link], margin):
             for s in range(shapes.link_shape_start[link], shapes.link_shape_start[link + 1]):
                 if mode == SHAPES_BARRIER:
-                    e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
-                                            shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
-                                            shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach, shapes, s)
+                    e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shapes, s, reach)
                     if e > 0.0:
                         wp.atomic_add(out, b, weight * e)
                 elif mode == SHAPES_DEPTH:
-                    depth = posed_shape_depth(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
-                                              shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
-                                              shapes.shape_mesh[s], shapes.shape_bound_radius[s], shapes, s)
+                    depth = posed_shape_depth(x, link_rot[b, link], link_pos[b, link], shapes, s)
                     if depth > 0.0:
                         wp.atomic_max(out, b, depth)
                 else:
-                    e = posed_shape_linear(x, link_rot[b, link], link_pos[b, link], shapes.shape_rot[s],
-                                           shapes.shape_pos[s], shapes.shape_type[s], shapes.shape_size[s],
-                                           shapes.shape_mesh[s], shapes.shape_bound_radius[s], reach, shapes, s)
+                    e = posed_shape_linear(x, link_rot[b, link], link_pos[b, link], shapes, s, reach)
                     if e > 0.0:
                         wp.atomic_add(out, b, weight * e)
 

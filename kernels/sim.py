@@ -25,6 +25,17 @@ def hold_object_kernel(
         qvel_out[w, vadr + k] = 0.0
 
 
+@wp.func
+def _drift_of(qpos: wp.array2d(dtype=float), w: int, qadr: int, ref: wp.array2d(dtype=float), j: int):
+    """Displacement (m) and rotation (rad) of world w's object (free joint at qadr) from ref[j] (position, wxyz)."""
+    p = wp.vec3(qpos[w, qadr], qpos[w, qadr + 1], qpos[w, qadr + 2])
+    d = wp.length(p - wp.vec3(ref[j, 0], ref[j, 1], ref[j, 2]))
+    q = wp.vec4(qpos[w, qadr + 3], qpos[w, qadr + 4], qpos[w, qadr + 5], qpos[w, qadr + 6])
+    q0 = wp.vec4(ref[j, 3], ref[j, 4], ref[j, 5], ref[j, 6])
+    c = wp.abs(wp.dot(q, q0)) / wp.max(wp.length(q) * wp.length(q0), 1.0e-30)
+    return wp.vec2(d, 2.0 * wp.acos(wp.clamp(c, 0.0, 1.0)))
+
+
 @wp.kernel(enable_backward=False)
 def track_object_kernel(
     # Data in:
@@ -39,13 +50,9 @@ def track_object_kernel(
     qadr: position, quaternion wxyz); ref [W, 7] the reference pose; drift_out / rotation_out [W] keep their
     maximum (a NaN sample makes them NaN, so a diverged world fails)."""
     w = wp.tid()
-    p = wp.vec3(qpos[w, qadr], qpos[w, qadr + 1], qpos[w, qadr + 2])
-    p0 = wp.vec3(ref[w, 0], ref[w, 1], ref[w, 2])
-    d = wp.length(p - p0)
-    q = wp.vec4(qpos[w, qadr + 3], qpos[w, qadr + 4], qpos[w, qadr + 5], qpos[w, qadr + 6])
-    q0 = wp.vec4(ref[w, 3], ref[w, 4], ref[w, 5], ref[w, 6])
-    c = wp.abs(wp.dot(q, q0)) / wp.max(wp.length(q) * wp.length(q0), 1.0e-30)
-    a = 2.0 * wp.acos(wp.clamp(c, 0.0, 1.0))
+    dv = _drift_of(qpos, w, qadr, ref, w)
+    d = dv[0]
+    a = dv[1]
     if d != d or a != a:  # NaN: the simulation diverged
         drift_out[w] = d
         rotation_out[w] = a
@@ -69,17 +76,6 @@ def track_object(qpos, qadr: int, ref, drift, rotation, device=None):
 
 
 # --- one world per grasp: the shake test's whole sequence run on the device (warpgrasp/sim/warp_queue.py) ----------
-@wp.func
-def _drift_of(qpos: wp.array2d(dtype=float), w: int, qadr: int, ref: wp.array2d(dtype=float), j: int):
-    """Displacement (m) and rotation (rad) of world w's object (free joint at qadr) from ref[j] (position, wxyz)."""
-    p = wp.vec3(qpos[w, qadr], qpos[w, qadr + 1], qpos[w, qadr + 2])
-    d = wp.length(p - wp.vec3(ref[j, 0], ref[j, 1], ref[j, 2]))
-    q = wp.vec4(qpos[w, qadr + 3], qpos[w, qadr + 4], qpos[w, qadr + 5], qpos[w, qadr + 6])
-    q0 = wp.vec4(ref[j, 3], ref[j, 4], ref[j, 5], ref[j, 6])
-    c = wp.abs(wp.dot(q, q0)) / wp.max(wp.length(q) * wp.length(q0), 1.0e-30)
-    return wp.vec2(d, 2.0 * wp.acos(wp.clamp(c, 0.0, 1.0)))
-
-
 @wp.kernel(enable_backward=False)
 def count_settled_contacts_kernel(
     # Data in:
@@ -241,9 +237,8 @@ def queue_sequencer_kernel(
                 v = dm[0] / span
                 r = dm[1] / span
                 if v < steady_bars[0] and r < steady_bars[1]:
-                    left = steady_bars[2] * float(n_push - s) * dt
-                    dnow = _drift_of(qpos, w, qadr, world_ref, w)
-                    at_rest = wp.max(wd, dnow[0] + v * left) < limits[0] and wp.max(wr, dnow[1] + r * left) < limits[1]
+                    left = steady_bars[2] * float(n_push - s) * dt  # dv: the sample above, from the reference
+                    at_rest = wp.max(wd, dv[0] + v * left) < limits[0] and wp.max(wr, dv[1] + r * left) < limits[1]
             if failed or at_rest or s >= n_push:
                 drift_out[g, k] = wd
                 rotation_out[g, k] = wr

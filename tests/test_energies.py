@@ -629,9 +629,7 @@ def test_panda_mesh_hand():
 def _shape_distance_kernel(shapes: HandShapes, s: int, points: wp.array(dtype=wp.vec3), use_grid: int,
                            out: wp.array(dtype=float)):
     i = wp.tid()
-    start = wp.where(use_grid != 0, shapes.shape_grid_start[s], -1)
-    out[i] = hand_shape_distance(shapes.shape_type[s], shapes.shape_size[s], shapes.shape_mesh[s], points[i], 1.0,
-                                 start, shapes, s)
+    out[i] = hand_shape_distance(shapes, s, points[i], 1.0, use_grid != 0)
 
 
 @pytest.mark.skipif(not os.path.isfile(PANDA_URDF), reason="pybullet_data panda not installed")

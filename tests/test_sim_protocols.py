@@ -174,15 +174,30 @@ def test_steady_exit_needs_rest_and_room_to_the_limits():
     assert run([float("nan")] * 20) == "failed"
 
 
-def test_steady_exit_keeps_the_verdicts_of_the_cube(jaw, cube):
-    """The held jaw grasp, the 5 mm-off one and the cage: the same verdicts with push windows cut at rest; the held
-    grasp's windows stop early (the drift recorded so far is within a millimetre of the full windows')."""
+def test_steady_exit_keeps_the_verdicts_of_the_cube(jaw, cube, monkeypatch):
+    """The held jaw grasp, the 5 mm-off one and the cage: the same verdicts with push windows cut at rest; all six
+    windows of the held grasp stop well before 2 s (the drift recorded so far is within a millimetre of the full
+    windows')."""
+    import importlib
+
+    sim_validate = importlib.import_module("warpgrasp.sim.validate")  # the module (the package exports the function)
+
+    stops = []
+
+    class Recorded(SteadyExit):
+        def update(self, t, qpos, adr, track):
+            steady = super().update(t, qpos, adr, track)
+            if steady:
+                stops.append(t)
+            return steady
+
     poses = np.stack([jaw_grasp(), jaw_grasp(q=HALF + 0.005), jaw_grasp(q=HALF + 0.015)])
     full = validate(jaw, cube, poses, device="cpu", options=SimOptions(steady_exit=False))
+    monkeypatch.setattr(sim_validate, "SteadyExit", Recorded)
     fast = validate(jaw, cube, poses, device="cpu")  # the default
     assert list(fast.failure) == list(full.failure) and full.success[0]
     np.testing.assert_allclose(fast.drift[0], full.drift[0], atol=1e-3)
-    assert fast.seconds < full.seconds
+    assert len(stops) == 6 and max(stops) < 1.0, stops  # only the held grasp pushes; each window ends at rest
 
 
 def test_device_drift_kernel_matches_host_rule():

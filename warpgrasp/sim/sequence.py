@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["DIRECTIONS", "phases", "segments", "empty_results", "gate_penetration", "push_failure",
-           "label_failures", "warp_contacts"]
+           "label_failures", "warp_contacts", "warp_penetrations"]
 
 DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64)
 
@@ -59,6 +59,15 @@ def warp_contacts(scene, stepper, qpos) -> np.ndarray:
         sel = wid == w
         res[w] = scene.hand_object_contacts(geom[sel, 0], geom[sel, 1], dist[sel])
     return res
+
+
+def warp_penetrations(scene, stepper, st, g) -> tuple[np.ndarray, np.ndarray]:
+    """(penetration m at the grasp, the deeper of it and the start's) of grasp g[w] in each world w (the
+    stepper's state is overwritten)."""
+    pen = warp_contacts(scene, stepper, st["qpos_grasp"][g])[:, 1]
+    if not scene.approach:
+        return pen, pen
+    return pen, np.maximum(pen, warp_contacts(scene, stepper, st["qpos_start"][g])[:, 1])
 
 
 def label_failures(opt, out) -> None:

@@ -39,7 +39,7 @@ from ..grasps import Grasps
 from ..io import atomic_write
 from .drift import SteadyExit, WorstDrift
 from .sequence import (DIRECTIONS, empty_results, gate_penetration, label_failures, phases, push_failure,
-                       warp_contacts)
+                       warp_penetrations)
 from .options import SimOptions
 from .scene import clear_cache, get_scene, grasp_poses, object_collision_parts, resolve_backend
 from .steppers import map_threads, thread_count, thread_data, warp_stepper
@@ -151,9 +151,6 @@ def _jsonable(d: dict) -> dict:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
 
-# ---------------------------------------------------------------------------------------------------------------------
-# shared per-grasp plan
-# ---------------------------------------------------------------------------------------------------------------------
 # ---------------------------------------------------------------------------------------------------------------------
 # backend: MuJoCo C, stepped directly
 # ---------------------------------------------------------------------------------------------------------------------
@@ -281,8 +278,7 @@ def _run_warp(scene, st, worlds: int, bar=None):
         g = np.concatenate([g, np.full(W - len(g), idx[0])])  # pad unused worlds with a copy
         k = np.tile(np.arange(6), per_call)[:W]
         first = 6 * np.arange(len(idx))  # first world of each grasp
-        pen = warp_contacts(scene, stepper, st["qpos_grasp"][g])[:, 1]
-        spen = np.maximum(pen, warp_contacts(scene, stepper, st["qpos_start"][g])[:, 1]) if scene.approach else pen
+        pen, spen = warp_penetrations(scene, stepper, st, g)
         out["penetration"][idx], out["start_penetration"][idx] = pen[first], spen[first]
         stepper.reset()
         d.qpos.assign(st["qpos_start"][g].astype(f32))

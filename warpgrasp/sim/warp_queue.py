@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .sequence import DIRECTIONS, empty_results, gate_penetration, label_failures, phases, warp_contacts
+from .sequence import DIRECTIONS, empty_results, gate_penetration, label_failures, phases, warp_penetrations
 from .steppers import warp_stepper
 
 __all__ = ["run_warp_queue", "BLOCK"]
@@ -58,11 +58,8 @@ def run_warp_queue(scene, st, worlds: int, bar=None):
     # penetration at the grasp and at the start, W grasps at a time (worlds padded with the last grasp)
     for start in range(0, B, W):
         idx = np.arange(start, min(B, start + W))
-        g = np.concatenate([idx, np.full(W - len(idx), idx[-1])])
-        pen = warp_contacts(scene, stepper, st["qpos_grasp"][g])[:len(idx), 1]
-        spen = np.maximum(pen, warp_contacts(scene, stepper, st["qpos_start"][g])[:len(idx), 1]) \
-            if scene.approach else pen
-        out["penetration"][idx], out["start_penetration"][idx] = pen, spen
+        pen, spen = warp_penetrations(scene, stepper, st, np.concatenate([idx, np.full(W - len(idx), idx[-1])]))
+        out["penetration"][idx], out["start_penetration"][idx] = pen[:len(idx)], spen[:len(idx)]
     gated = np.array([gate_penetration(opt, x) for x in out["start_penetration"]], dtype=bool)
     order = np.flatnonzero(~gated) if opt.early_exit else np.arange(B)
 
@@ -81,25 +78,34 @@ def run_warp_queue(scene, st, worlds: int, bar=None):
 
     geom_kind = scene.geom_is_hand.astype(np.int32) + 2 * scene.geom_is_obj.astype(np.int32)
     a = dict(
-        seg_end=buf("seg_end", len(seg_end), int, seg_end), seg_phase=buf("seg_phase", len(seg_end), int, seg_phase),
-        seg_frac=buf("seg_frac", len(seg_end), float, seg_frac), ctrl_from=buf("ctrl_from", ctrl_from.shape, float,
-                                                                               ctrl_from),
-        ctrl_to=buf("ctrl_to", ctrl_to.shape, float, ctrl_to), qpos_start=buf("qpos_start", (B, nq), float,
-                                                                              st["qpos_start"]),
+        seg_end=buf("seg_end", len(seg_end), int, seg_end),
+        seg_phase=buf("seg_phase", len(seg_end), int, seg_phase),
+        seg_frac=buf("seg_frac", len(seg_end), float, seg_frac),
+        ctrl_from=buf("ctrl_from", ctrl_from.shape, float, ctrl_from),
+        ctrl_to=buf("ctrl_to", ctrl_to.shape, float, ctrl_to),
+        qpos_start=buf("qpos_start", (B, nq), float, st["qpos_start"]),
         push_force=buf("push_force", (B, 6, 3), float, force),
         order=buf("order", B, int, np.concatenate([order, np.zeros(B - len(order), np.int64)])),
-        n_order=buf("n_order", 1, int, [len(order)]), contact_count=buf("contact_count", B, int),
-        world_grasp=buf("world_grasp", W, int, np.full(W, -1)), world_step=buf("world_step", W, int),
-        world_dir=buf("world_dir", W, int, np.full(W, -1)), world_ref=buf("world_ref", (W, 7)),
-        world_start=buf("world_start", (W, 7)), world_worst=buf("world_worst", (W, 2)),
-        world_hist=buf("world_hist", (W, K + 1, 7)), saved_qpos=buf("saved_qpos", (W, nq)),
-        saved_qvel=buf("saved_qvel", (W, nv)), saved_qacc=buf("saved_qacc", (W, nv)),
-        next_grasp=buf("next_grasp", 1, int), done_count=buf("done_count", 1, int),
+        n_order=buf("n_order", 1, int, [len(order)]),
+        contact_count=buf("contact_count", B, int),
+        world_grasp=buf("world_grasp", W, int, np.full(W, -1)),
+        world_step=buf("world_step", W, int),
+        world_dir=buf("world_dir", W, int, np.full(W, -1)),
+        world_ref=buf("world_ref", (W, 7)),
+        world_start=buf("world_start", (W, 7)),
+        world_worst=buf("world_worst", (W, 2)),
+        world_hist=buf("world_hist", (W, K + 1, 7)),
+        saved_qpos=buf("saved_qpos", (W, nq)),
+        saved_qvel=buf("saved_qvel", (W, nv)),
+        saved_qacc=buf("saved_qacc", (W, nv)),
+        next_grasp=buf("next_grasp", 1, int),
+        done_count=buf("done_count", 1, int),
         drift=buf("drift", (B, 6), float, np.full((B, 6), np.nan)),
         rotation=buf("rotation", (B, 6), float, np.full((B, 6), np.nan)),
         settle_drift=buf("settle_drift", B, float, np.full(B, np.nan)),
         settled_qpos=buf("settled_qpos", (B, nq), float, np.full((B, nq), np.nan)),
-        geom_kind=buf("geom_kind", len(geom_kind), int, geom_kind))
+        geom_kind=buf("geom_kind", len(geom_kind), int, geom_kind),
+    )
     limits = wp.vec3(opt.max_drift, opt.max_rotation, opt.max_settle_drift)
     bars = wp.vec3(opt.steady_speed, opt.steady_rate, opt.steady_margin)
 
