@@ -27,7 +27,7 @@ from ._version import __version__  # noqa: E402
 # Heavier parts load on first use, so `import warpgrasp` stays quick and needs neither Newton nor torch.
 _LAZY = {"validate": "warpgrasp.sim", "relax": "warpgrasp.sim", "SimOptions": "warpgrasp.sim",
          "ValidationReport": "warpgrasp.sim", "refine": "warpgrasp.scene", "plan_in_scene": "warpgrasp.scene",
-         "contact_map": "warpgrasp.contact_maps", "fit_contact_map": "warpgrasp.gendex"}
+         "contact_map": "warpgrasp.contact_maps", "fit_contact_map": "warpgrasp.gendex", "plan_held": "warpgrasp.held"}
 
 
 def __getattr__(name):
@@ -40,7 +40,7 @@ def __getattr__(name):
 __all__ = [
     "load_hand", "list_hands", "load_object", "list_objects", "HandModel", "ObjectModel", "Grasps",
     "forward_kinematics", "transform_samples", "hand_samples",
-    "PlanOptions", "plan", "optimize", "final_check", "evaluate_energy",
+    "PlanOptions", "plan", "plan_held", "optimize", "final_check", "evaluate_energy",
     "validate", "relax", "SimOptions", "ValidationReport", "refine", "plan_in_scene", "contact_map", "fit_contact_map",
     "WarpGraspError", "HandDescriptionError", "HandSpecError", "ObjectError", "GraspFileError", "OptionsError",
 ]

@@ -43,6 +43,7 @@ PLAN_EXAMPLES = """examples:
   warpgrasp plan --hand barrett --object can --num 64 --out grasps.npz
   warpgrasp plan --hand allegro --object mug.stl --scale 0.001 --num 256 --seed 1 --device cuda --out grasps.npz
   warpgrasp plan --hand parallel_jaw --object cube --num 16 --steps 100 --out grasps.npz --json
+  warpgrasp plan --hand allegro --object can --num 32 --validate --out held.npz   # valid = held in the shake test
 """
 
 
@@ -123,21 +124,32 @@ def _cmd_plan(args) -> int:
     obj = wg.load_object(args.object, scale=args.scale, device=hand.device)
     opts = wg.PlanOptions() if args.steps is None else wg.PlanOptions(outer_steps=max(1, args.steps // 10), inner_steps=10)
     t1 = time.perf_counter()
-    grasps = wg.plan(hand, obj, args.num, seed=args.seed, options=opts, progress=_progress(args))
+    if args.validate:  # valid = geometric gate + held in the shake test (warpgrasp.held)
+        from warpgrasp.held import plan_held
+        from warpgrasp.sim import SimOptions
+
+        sopt = SimOptions() if args.protocol is None else SimOptions(protocol=args.protocol)
+        grasps = plan_held(hand, obj, args.num, seed=args.seed, options=opts, sim_options=sopt,
+                           progress=_progress(args))
+    else:
+        grasps = wg.plan(hand, obj, args.num, seed=args.seed, options=opts, progress=_progress(args))
     seconds = time.perf_counter() - t1
     grasps.save(args.out)
     n_valid = int(grasps.valid.sum()) if len(grasps) else 0
     summary = {"command": "plan", "hand": hand.name, "object": obj.name, "num_grasps": len(grasps),
                "num_valid": n_valid, "seconds": round(seconds, 3), "load_seconds": round(t1 - t0, 3),
                "valid_grasps_per_second": round(n_valid / max(seconds, 1e-9), 3), "device": hand.device,
-               "out": args.out}
+               "out": args.out, "valid_rule": grasps.metadata.get("valid_rule", "geometry")}
+    if args.validate:
+        summary["validation"] = grasps.metadata.get("validation")
     interrupted = bool(grasps.metadata.get("interrupted"))
     if interrupted:
         summary["interrupted"] = True
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"{hand.name} on {obj.name}: {n_valid}/{len(grasps)} valid in {seconds:.1f} s "
+        rule = " (held in the shake test)" if args.validate else ""
+        print(f"{hand.name} on {obj.name}: {n_valid}/{len(grasps)} valid{rule} in {seconds:.1f} s "
               f"({summary['valid_grasps_per_second']:.2f} valid grasps/s, {hand.device}) -> {args.out}")
     if interrupted:  # Ctrl-C: plan() returned the finished chunks, saved above
         print(f"warpgrasp plan: interrupted; saved the {len(grasps)} grasps finished of {args.num} to {args.out}",
@@ -178,6 +190,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--scale", type=float, default=1.0, help="object scale (0.001 for millimetre files)")
     pl.add_argument("--steps", type=int, default=None, help="optimiser steps (default 200 = 20 x 10)")
     pl.add_argument("--out", required=True, help="output .npz")
+    pl.add_argument("--validate", action="store_true",
+                    help="valid = penetration gate + held in the shake test (warpgrasp.held.plan_held) instead of "
+                         "the geometric rule")
+    pl.add_argument("--protocol", default=None, help="with --validate: the shake test's protocol (default "
+                                                     "dexgraspbench)")
     pl.add_argument("--json", action="store_true", help="print a JSON summary")
     _add_progress(pl)
     pl.set_defaults(func=_cmd_plan)

@@ -77,6 +77,13 @@ class PlanOptions(Options):
     wrench_sweeps: int = 300  # coordinate-descent sweeps of the wrench test (kernels/wrench.py). measured: an LP
     # agrees on 55/60 random contact sets at 300 (the rest: held only with large internal forces, scored low, never
     # the other way); 0.6 s for 128 Shadow grasps on the 2-core CPU (0.3 s of it the contact queries)
+    # depenetration (warpgrasp.depenetrate, before the squeeze refinement): grasps over the penetration or
+    # self-penetration limit open one finger at a time, then retreat the wrist, by the smallest step that fits.
+    # measured (bench/held_quality.py, 4 untuned YCB objects, 96 planned grasps per hand): within both limits
+    # Barrett 36 -> 85, Allegro 69 -> 92, LEAP 53 -> 90, with the same share held in the strict shake test
+    depenetrate_steps: int = 5  # candidates per finger and for the wrist; 0 turns it off
+    depenetrate_reach: float = 0.15  # a finger opens at most this fraction of the way to the open pose
+    depenetrate_retreat_mm: float = 3.0  # the wrist retreats at most this far against the approach axis
     # squeeze refinement (warpgrasp.squeeze, the planner's last step): each finger closes until it touches
     squeeze_refine_steps: int = 8  # coarse fractions scanned toward the closed pose; 0 turns the refinement off
     squeeze_refine_reach: float = 0.3  # the scan goes this fraction of the way to the closed pose
@@ -124,11 +131,13 @@ class PlanOptions(Options):
                               "barrier_object_points", "memory_budget_mb", "grad_clip", "max_grasps",
                               "field_spacing", "field_band", "field_coarse_spacing", "squeeze_force",
                               "squeeze_contact_distance", "squeeze_cone_edges"])
-        check_within(self, ["squeeze_refine_reach", "fc_nearest_fraction", "joint_margin_fraction", "squeeze_fraction",
+        check_within(self, ["squeeze_refine_reach", "depenetrate_reach", "fc_nearest_fraction", "joint_margin_fraction",
+                            "squeeze_fraction",
                             "pregrasp_open_fraction", "squeeze_friction_share", "seed_preshape"])
         check_nonnegative(self, ["torsional_friction", "joint_slack", "prismatic_slack", "min_contact_fingers",
                                  "min_wrench_resistance", "max_approach_penetration_mm", "squeeze_refine_steps", "squeeze_refine_bisections",
-                                 "squeeze_refine_penetration_mm"])
+                                 "squeeze_refine_penetration_mm", "depenetrate_steps",
+                                 "depenetrate_retreat_mm"])
         if self.threads < 0 or self.threads != int(self.threads):
             raise OptionsError(f"PlanOptions.threads must be a whole number >= 0 (0: one per core), got {self.threads}")
         if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):

@@ -15,6 +15,7 @@ import warp as wp
 
 from ._version import __version__
 from .checks import assemble_grasps, final_check, is_valid, measure
+from .depenetrate import depenetrate
 from .devices import check_same_device, resolve_device
 from .errors import OptionsError
 from .grasps import Grasps
@@ -162,6 +163,7 @@ def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, devi
     rng = np.random.default_rng(seed)
     seeds = collision_free_seeds(hand, obj, num_grasps, rng, opt) if num_grasps else np.zeros((0, hand.pose_size))
     pose, interrupted = _optimize_chunks(hand, obj, seeds, opt, progress) if len(seeds) else (seeds, False)
+    pose = depenetrate(hand, obj, pose, opt)  # out of the object and of itself (warpgrasp.depenetrate)
     pose = squeeze_refine(hand, obj, pose, opt)  # close each finger onto the object (warpgrasp.squeeze)
     grasps = assemble_grasps(hand, obj, pose, opt)
     grasps.metadata.update(plan_metadata(hand, obj, opt, seed, num_grasps, len(seeds), time.perf_counter() - t0))

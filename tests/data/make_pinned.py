@@ -41,10 +41,11 @@ def scene_cloud(device="cpu"):
 
 
 # The pins predate issue 16: they are recorded and checked with its rule off (warpgrasp.options.LEGACY_CHECK: 5 mm
-# contacts, no finger count, no wrench or approach test) and without the squeeze refinement, so that they keep
-# pinning the search engine. The new rule and the refinement have their own tests (tests/test_validity.py).
+# contacts, no finger count, no wrench or approach test) and without the depenetration and the squeeze refinement,
+# so that they keep pinning the search engine. The new rule and both refinements have their own tests
+# (tests/test_validity.py, tests/test_depenetrate.py).
 OLD = {"contact_distance": 0.005, "min_contact_fingers": 0, "min_wrench_resistance": 0.0,
-       "max_approach_penetration_mm": float("inf"), "squeeze_refine_steps": 0}
+       "max_approach_penetration_mm": float("inf"), "squeeze_refine_steps": 0, "depenetrate_steps": 0}
 
 
 def record(device="cpu"):

@@ -1,0 +1,62 @@
+"""warpgrasp.held.plan_held: valid = the penetration gate + held in the shake test (MuJoCo C, default protocol).
+
+Hand-built jaw grasps on the 5 cm cube as in tests/test_validate.py: centred on the +-y faces (holds), sunk 1 cm
+(fails the gate, never simulated), 5 cm back with the fingers at the faces' width (passes the gate, held = no).
+"""
+
+import numpy as np
+import pytest
+
+import warpgrasp as wg
+from warpgrasp import held as held_module
+from warpgrasp.checks import assemble_grasps
+from warpgrasp.held import geometric_gate, plan_held
+from warpgrasp.sim import validate
+
+TCP_Z = 0.1034
+HALF = 0.025
+
+
+def jaw_grasp(q=HALF, back=0.0):
+    return np.array([0.0, 0.0, -TCP_Z - back, 1, 0, 0, 0, 1, 0, q])
+
+
+@pytest.fixture(scope="module")
+def crafted(jaw, cube):
+    poses = np.stack([jaw_grasp(), jaw_grasp(q=HALF - 0.01), jaw_grasp(back=0.05)])
+    return assemble_grasps(jaw, cube, poses, wg.PlanOptions())
+
+
+def test_gate_rejects_the_sunk_grasp(crafted):
+    assert crafted.penetration_mm[1] > 5.0
+    assert geometric_gate(crafted, wg.PlanOptions()).tolist() == [True, False, True]
+    # the limits are the caller's (the sunk pregrasp's approach sweeps through the cube too)
+    loose = wg.PlanOptions(max_penetration_mm=20.0, max_approach_penetration_mm=float("inf"))
+    assert geometric_gate(crafted, loose).tolist() == [True, True, True]
+
+
+def test_valid_means_gate_and_held(jaw, cube, crafted, monkeypatch):
+    monkeypatch.setattr(held_module, "plan", lambda *a, **k: crafted)
+    g = plan_held(jaw, cube, 3)
+    sunk = int(np.flatnonzero(g.pose[:, 9] < HALF - 0.005)[0])  # sorted: find each crafted grasp again
+    far = int(np.flatnonzero(g.pose[:, 2] < -TCP_Z - 0.01)[0])
+    ok = ({0, 1, 2} - {sunk, far}).pop()
+    assert g.valid.tolist().count(True) == 1 and bool(g.valid[ok]) and ok == 0  # valid first
+    assert g.terms["held"][ok] == 1.0 and g.terms["held"][far] == 0.0
+    assert np.isnan(g.terms["held"][sunk]) and g.terms["gate"][sunk] == 0.0  # never simulated
+    assert g.metadata["valid_rule"] == "shake"
+    v = g.metadata["validation"]
+    assert v["num_simulated"] == 2 and v["num_held"] == 1 and v["protocol"] == "dexgraspbench"
+    assert set(g.terms) >= {"rule_valid", "gate", "held"}
+
+
+def test_planned_valid_grasps_hold_when_tested_again(jaw, cube):
+    opt = wg.PlanOptions(outer_steps=6, inner_steps=10)
+    g = plan_held(jaw, cube, 6, seed=0, options=opt)
+    gate, held = g.terms["gate"] > 0, g.terms["held"]
+    assert np.array_equal(np.isnan(held), ~gate)
+    assert np.array_equal(g.valid, gate & (held == 1.0))
+    assert np.all(g.penetration_mm[g.valid] <= opt.max_penetration_mm)
+    assert g.valid.any()
+    again = validate(jaw, cube, g.subset(np.flatnonzero(gate)))
+    assert np.array_equal(again.success, held[gate] == 1.0)  # the shake test is deterministic
