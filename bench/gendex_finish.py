@@ -65,6 +65,7 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--model", default=None, help="CVAE checkpoint (default: the shipped one)")
     p.add_argument("--out", default="gendex-finish")
     args = p.parse_args(argv)
 
@@ -78,7 +79,7 @@ def main(argv=None) -> int:
     from warpgrasp.sim import SimOptions, validate
 
     info = machine("cpu")
-    model = load_model(SHIPPED_WEIGHTS, device="cpu")
+    model = load_model(args.model or SHIPPED_WEIGHTS, device="cpu")
     opt = FitOptions(squeeze_refine_steps=0)  # the fit alone; the variants finish it
     popt = fit_check_options(FitOptions())
     rows = []
@@ -108,7 +109,8 @@ def main(argv=None) -> int:
                              "diversity_rad_strict_held": strict.diversity_rad,
                              "sim_max_penetration_mm": strict.max_penetration_mm,
                              "check_max_penetration_mm": float(np.max(g.penetration_mm)),
-                             "fit_seconds": fit_s, "finish_seconds": finish_s})
+                             "map_std": float(maps.std(axis=0).mean()), "fit_seconds": fit_s,
+                             "finish_seconds": finish_s})
                 r = rows[-1]
                 print(f"  {variant}: strict {100 * r['strict']:.0f}%, gendex {100 * r['gendex']:.0f}%, valid "
                       f"{100 * r['valid']:.0f}%, usable {100 * r['usable']:.0f}% {r['failures_strict']}",

@@ -161,6 +161,7 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str, mesh_grid
     open_q = np.array([spec.open_pose[n] for n in dof_names])
     closed_q = np.array([spec.closed_pose[n] for n in dof_names])
     mask = self_collision_mask(desc, spec.collision_exceptions)
+    mask = _drop_open_pose_overlaps(desc, dof_names, open_q, check, (link_centre, link_radius), mask, spec.name)
     link_finger = finger_membership(desc, link_index[spec.palm_link])
     shape_arrays = dict(
         shape_link=arr([s.link for s in desc.shapes], int),
@@ -288,6 +289,42 @@ def self_collision_mask(desc: HandDescription, exceptions=()) -> np.ndarray:
     index = {n: i for i, n in enumerate(desc.link_names)}
     for la, lb in exceptions:
         mask[index[la], index[lb]] = mask[index[lb], index[la]] = 0
+    return mask
+
+
+OPEN_POSE_OVERLAP = 0.0005  # m: link pairs whose shapes overlap deeper than this at the open pose are not checked
+
+
+def _drop_open_pose_overlaps(desc: HandDescription, dof_names, open_q, check, bounds, mask, name) -> np.ndarray:
+    """The mask without the link pairs that already overlap at the open pose (> OPEN_POSE_OVERLAP): a description
+    whose geometry overlaps by design (gymnasium-robotics' Shadow MJCF: 11 mm between neighbouring links that no
+    joint joins) would otherwise fail every self-penetration check, as MuJoCo's own contact exclusion by default
+    pose does. bounds: the links' bounding spheres (centre [L, 3] in the link frame, radius [L]) skip pairs that
+    cannot touch. Warns with the pairs; the spec's collision_exceptions silence it."""
+    R, t = link_fk_numpy(desc, dof_names, open_q)
+    centre = np.einsum("lij,lj->li", R, bounds[0]) + t
+    link, pts = check[0], check[1]
+    world = np.einsum("pij,pj->pi", R[link], pts) + t[link]
+    mask = mask.copy()
+    dropped = []
+    for a, b in zip(*np.nonzero(np.triu(mask | mask.T))):
+        if np.linalg.norm(centre[a] - centre[b]) > bounds[1][a] + bounds[1][b]:
+            continue
+        depth = 0.0
+        for x, y in ((a, b), (b, a)):
+            sel = world[link == x]
+            if len(sel) == 0:
+                continue
+            local = (sel - t[y]) @ R[y]  # world -> link y frame
+            for shape in (s for s in desc.shapes if s.link == y):
+                depth = max(depth, float(-shape_sdf_numpy(shape, local).min()))
+        if depth > OPEN_POSE_OVERLAP:
+            mask[a, b] = mask[b, a] = 0
+            dropped.append(f"{desc.link_names[a]} / {desc.link_names[b]} ({1e3 * depth:.1f} mm)")
+    if dropped:
+        warnings.warn(f"hand '{name}': {len(dropped)} link pair(s) overlap at the open pose and are left out of the "
+                      f"self-collision checks: {', '.join(dropped[:4])}{' ...' if len(dropped) > 4 else ''} "
+                      "(list them in the spec's collision_exceptions to silence this)", stacklevel=3)
     return mask
 
 

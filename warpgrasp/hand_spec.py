@@ -161,7 +161,8 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
     if np.linalg.norm(d) < 1e-6:
         d = np.array([0.0, 0.0, 1.0])
     approach = R[palm].T @ (d / np.linalg.norm(d))
-    extent = max(np.ptp(t, axis=0).max(), 0.05)
+    below_palm = [i for i in range(n_links) if palm in chain(i)]
+    extent = max(np.ptp(t[below_palm], axis=0).max(), 0.05)  # the fingers' reach, not the scene the hand sits in
     closed, opened = {}, {}
     target = palm_centre + 0.5 * extent * (R[palm] @ approach)
     for i, jn in enumerate(dof_names):
@@ -175,7 +176,6 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
         o = hi[i] if c == lo[i] else lo[i]
         closed[jn] = float(c)
         opened[jn] = float(o + 0.1 * (c - o))
-    below_palm = [i for i in range(n_links) if palm in chain(i)]
     with_geometry = {s.link for s in desc.shapes}
     contact = tuple(desc.link_names[i] for i in below_palm if i in with_geometry)
     return HandSpec(

@@ -43,6 +43,7 @@ import warp as wp
 
 from .contact_maps import GAMMA, SHARPNESS
 from .devices import check_same_device
+from .hand_geometry import link_fk_numpy
 from .kernels import contact_map as cmap_kernels
 from .kernels import energies, matching, optim, scene as scene_kernels
 from .kernels.kinematics import kinematics
@@ -51,7 +52,8 @@ from .types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["Search", "Term", "TERMS", "register_term", "PLAN_TERMS", "SCENE_TERMS", "FIT_TERMS", "ContactTarget",
            "SceneObstacles", "descend", "evaluate", "evaluate_energy", "memory_per_pose", "chunk_size", "chunks",
-           "adam_groups", "worker_threads", "search_field", "term_weights", "run_chunks"]
+           "adam_groups", "rotation_rate_scale", "ROTATION_LEVER", "worker_threads", "search_field", "term_weights",
+           "run_chunks"]
 
 @dataclass(frozen=True)
 class Term:
@@ -202,12 +204,27 @@ PENETRATION_BOX_SLACK = 1e-4
 
 
 # ------------------------------------------------------------------------------------------- the engine
+ROTATION_LEVER = 0.15  # m: the root-to-palm distance up to which lr_rotation applies as given (shipped hands: 0-0.105)
+
+
+def rotation_rate_scale(hand: HandModel) -> float:
+    """Factor on lr_rotation: ROTATION_LEVER / (root-to-palm distance at the open pose), at most 1. The pose's
+    rotation turns the hand about its root link, so a root far from the palm (a hand inside a scene file, or on an
+    arm: gymnasium-robotics' Shadow MJCF 1.39 m, pybullet's Panda 0.66 m) would swing the palm by metres per
+    radian and the search would throw the hand off the object."""
+    R, t = link_fk_numpy(hand.description, hand.dof_names, hand.open_q)
+    lever = float(np.linalg.norm(t[hand.palm_link]))
+    return min(1.0, ROTATION_LEVER / lever) if lever > 0 else 1.0
+
+
 def adam_groups(hand: HandModel, lr_translation: float, lr_rotation: float, lr_joint: float):
     """Device arrays for the Adam kernel: per-column rates [D], projection bounds [D] and the joint limits [dof].
 
-    Prismatic joints move metres, not radians: their rate is scaled down with their range.
+    Prismatic joints move metres, not radians: their rate is scaled down with their range. The rotation's rate is
+    scaled by rotation_rate_scale (1 for hands rooted near the palm).
     """
     d = hand.device
+    lr_rotation = lr_rotation * rotation_rate_scale(hand)
     lr = np.concatenate([np.full(3, lr_translation), np.full(6, lr_rotation), np.full(hand.dof, lr_joint)])
     span = np.where(np.isfinite(hand.dof_upper - hand.dof_lower), hand.dof_upper - hand.dof_lower, 2 * np.pi)
     lr[9:] = np.minimum(lr[9:], lr_joint * span / 1.5)

@@ -271,6 +271,33 @@ def object_inertials(obj, opt: SimOptions, mass_scale: float = 1.0):
 # ---------------------------------------------------------------------------------------------------------------------
 # scene
 # ---------------------------------------------------------------------------------------------------------------------
+def balance_inertia(b, bodies, hand_name: str) -> None:
+    """Repair, with a warning, link inertias that MuJoCo refuses ("inertia must satisfy A + B >= C"): a principal
+    moment larger than the sum of the other two is lowered to just below that sum (0.1%), as MuJoCo's compiler option
+    balanceinertia does. Hand descriptions with virtual or merged links carry such inertias (robosuite-models'
+    Schunk SVH MJCF). Changes b.body_inertia / body_inv_inertia in place."""
+    import warp as wp
+
+    fixed = []
+    for k in bodies:
+        inertia = np.array(b.body_inertia[k], dtype=np.float64).reshape(3, 3)
+        if b.body_mass[k] <= 0.0 or not np.any(inertia):
+            continue
+        moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+        moments = np.maximum(moments, 1e-12)
+        if moments[2] <= moments[0] + moments[1]:
+            continue
+        moments[2] = (moments[0] + moments[1]) * 0.999
+        repaired = axes @ np.diag(moments) @ axes.T
+        b.body_inertia[k] = wp.mat33(*repaired.reshape(-1))
+        b.body_inv_inertia[k] = wp.mat33(*np.linalg.inv(repaired).reshape(-1))
+        fixed.append(b.body_label[k])
+    if fixed:
+        warnings.warn(f"hand '{hand_name}': {len(fixed)} link inertia(s) violate A + B >= C and were balanced for "
+                      f"MuJoCo (balanceinertia): {', '.join(_short(str(n)) for n in fixed[:4])}"
+                      f"{' ...' if len(fixed) > 4 else ''}", stacklevel=3)
+
+
 def _short(label: str) -> str:
     return label.split("/")[-1]
 
@@ -314,7 +341,7 @@ class Scene:
                 parent = link
             b.add_articulation(joints)
             self.wrist_joints = joints
-        j0 = b.joint_count
+        j0, body0 = b.joint_count, b.body_count
         path = hand.description_path
         kw = dict(floating=False, xform=wp.transform_identity(), enable_self_collisions=False, parent_body=parent)
         with warnings.catch_warnings():
@@ -323,6 +350,7 @@ class Scene:
                 b.add_mjcf(path, **kw)
             else:
                 b.add_urdf(path, ignore_inertial_definitions=opt.hand_density is not None, **kw)
+        balance_inertia(b, range(body0, b.body_count), hand.name)
         self.hand_joint_range = (j0, b.joint_count)
         self.hand_shape_count = b.shape_count
 
