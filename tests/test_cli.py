@@ -142,6 +142,18 @@ def test_json_outputs(capsys, tmp_path, monkeypatch):
     assert rc == 0 and json.loads(out)["grasps"] == 2 and (tmp_path / "v.html").exists()
 
 
+def test_plan_validate_marks_held_grasps_valid(capsys, tmp_path):
+    out_file = tmp_path / "held.npz"
+    rc, out, _ = run_main(capsys, "plan", "--hand", "parallel_jaw", "--object", "cube", "--num", "4", "--steps", "60",
+                          "--seed", "0", "--device", "cpu", "--validate", "--out", str(out_file), "--json")
+    assert rc == 0, out
+    summary = json.loads(out)
+    assert summary["valid_rule"] == "shake" and summary["validation"]["protocol"] == "dexgraspbench"
+    g = wg.Grasps.load(str(out_file))
+    assert summary["num_valid"] == int(g.valid.sum()) == summary["validation"]["num_held"]
+    assert np.array_equal(g.valid, (g.terms["gate"] > 0) & (g.terms["held"] == 1.0))
+
+
 def test_module_entry_point_from_checkout(tmp_path):
     env = dict(os.environ, PYTHONPATH=ROOT)
     r = subprocess.run([sys.executable, "-m", "warpgrasp.cli", "show-hand", "no_such_hand", "--out", "x.glb"],
