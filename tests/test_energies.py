@@ -585,7 +585,10 @@ def test_panda_mesh_hand():
     rng = np.random.default_rng(10)
     pose = np.zeros((B, panda.pose_size))
     pose[:, 3], pose[:, 7] = 1.0, 1.0
-    pose[:, 9:] = panda.open_q
+    # a fixed arm configuration (the open pose inferred before the spec's extent counted only the links below the
+    # palm): elsewhere the can can reach panda_link6, which is not watertight, so inside / outside differ between
+    # Warp's sign query and trimesh's and the two barriers legitimately disagree there
+    pose[:, 9:] = [2.37368, -1.46608, 2.37368, -0.31416, 2.37368, 3.43134, -2.37368, 0.036]
     R, t = ref.link_frames(panda, pose)
     pose[:, :3] = -t[:, panda.palm_link] + rng.normal(scale=0.03, size=(B, 3))  # palm at the can
     pose = pose.astype(np.float32).astype(np.float64)
