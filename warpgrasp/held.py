@@ -50,12 +50,12 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
     B = len(grasps)
     gate = geometric_gate(grasps, opt) if B else np.zeros(0, dtype=bool)
     held = np.full(B, np.nan)
-    summary = {"num_simulated": int(gate.sum()), "num_held": 0, "seconds": 0.0}
+    summary = {"protocol": sopt.protocol, "num_simulated": int(gate.sum()), "num_held": 0, "seconds": 0.0}
     if gate.any():
         idx = np.flatnonzero(gate)
         report = validate(hand, obj, grasps.subset(idx), options=sopt, progress=progress)
         held[idx] = np.asarray(report.success, dtype=np.float64)
-        summary.update(protocol=report.protocol, backend=report.backend, device=report.device,
+        summary.update(backend=report.backend, device=report.device,
                        num_held=int(report.num_success), success_rate=float(report.success_rate),
                        seconds=float(report.seconds), object_collision=report.object_collision)
     terms = dict(grasps.terms, rule_valid=np.asarray(grasps.valid, dtype=np.float64), gate=gate.astype(np.float64),
