@@ -15,13 +15,13 @@ Reported: valid, gate, held of planned, held of valid (full windows / fine step)
 valid grasps per second of plan_held. Result: bench/results/held-quality-<device>-<date>.json.
 """
 
-import argparse
 import time
 
 import numpy as np
 
-from common import machine, markdown, quiet_hand, quiet_object, save
-from quality import OBJECTS, _diversity
+import quality
+from common import quiet_hand, quiet_object
+from quality import _diversity
 
 
 def run(device, hands, objects, num, seed=0, threads=2):
@@ -101,22 +101,7 @@ COLUMNS = ["hand", "object", "planned", "valid", "gate", "held_of_planned", "hel
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
-    p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=24)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2, help="MuJoCo C threads (0 = all cores)")
-    p.add_argument("--name", default="held-quality", help="result file prefix")
-    a = p.parse_args()
-    rows, per_grasp, sim = run(a.device, a.hands, a.objects, a.num, a.seed, a.threads)
-    print(markdown(rows, COLUMNS))
-    import warpgrasp as wg
-
-    print("saved", save(a.name, a.device, {"machine": machine(a.device), "protocol": sim.protocol,
-                                          "plan_options": wg.PlanOptions().to_dict(), "num": a.num, "seed": a.seed,
-                                          "rows": rows, "grasps": per_grasp}))
+    quality.main(run, COLUMNS, __doc__, num=24, threads=2, name="held-quality")
 
 
 if __name__ == "__main__":

@@ -119,18 +119,19 @@ COLUMNS = ["hand", "object", "planned", "valid", "held_of_valid", "held_of_plann
            "diversity_rad", "wrist_translation_std_m", "approach_spread_rad", "plan_s", "validate_s"]
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(run=run, columns=COLUMNS, doc=__doc__, num=12, threads=1, name="quality"):
+    """The command line of this bench and of bench/held_quality.py (its run, columns and defaults)."""
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default="cpu")
     p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
     p.add_argument("--objects", nargs="+", default=OBJECTS)
-    p.add_argument("--num", type=int, default=12)
+    p.add_argument("--num", type=int, default=num)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="MuJoCo C threads (0 = all cores)")
-    p.add_argument("--name", default="quality", help="result file prefix")
+    p.add_argument("--threads", type=int, default=threads, help="MuJoCo C threads (0 = all cores)")
+    p.add_argument("--name", default=name, help="result file prefix")
     a = p.parse_args()
     rows, per_grasp, sim = run(a.device, a.hands, a.objects, a.num, a.seed, a.threads)
-    print(markdown(rows, COLUMNS))
+    print(markdown(rows, columns))
     import warpgrasp as wg
 
     print("saved", save(a.name, a.device, {"machine": machine(a.device), "protocol": sim.protocol,

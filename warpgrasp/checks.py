@@ -191,8 +191,7 @@ def is_valid(check: dict, options) -> np.ndarray:
     hand's finger count; 0 = off), a wrench_resistance of at least min_wrench_resistance (0 = off) and, where the
     check has one (assemble_grasps), an approach_penetration_mm within max_approach_penetration_mm (inf = off).
     options.replace(**warpgrasp.options.LEGACY_CHECK) gives the rule before issue 16."""
-    ok = ((check["penetration_mm"] <= options.max_penetration_mm)
-          & (check["self_penetration_mm"] <= options.max_self_penetration_mm)
+    ok = (within_penetration_limits(check, options)
           & (check["contact_count"] >= options.min_contact_links)
           & (check["opposition"] >= options.min_opposition))
     fingers = getattr(options, "min_contact_fingers", 0)
@@ -201,9 +200,18 @@ def is_valid(check: dict, options) -> np.ndarray:
     resistance = getattr(options, "min_wrench_resistance", 0.0)
     if resistance > 0:
         ok &= check["wrench_resistance"] >= resistance
+    return ok
+
+
+def within_penetration_limits(check: dict, options) -> np.ndarray:
+    """bool [B]: the penetration part of is_valid: penetration_mm <= max_penetration_mm, self_penetration_mm <=
+    max_self_penetration_mm and, where the check has one, approach_penetration_mm <= max_approach_penetration_mm
+    (inf = off)."""
+    ok = ((np.asarray(check["penetration_mm"]) <= options.max_penetration_mm)
+          & (np.asarray(check["self_penetration_mm"]) <= options.max_self_penetration_mm))
     approach = getattr(options, "max_approach_penetration_mm", float("inf"))
     if "approach_penetration_mm" in check and np.isfinite(approach):
-        ok &= check["approach_penetration_mm"] <= approach
+        ok &= np.asarray(check["approach_penetration_mm"]) <= approach
     return ok
 
 

@@ -18,8 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .checks import measure
-from .rotations import r6_to_matrix
-from .seeds import palm_in_root
+from .pregrasp import pregrasp_poses
 from .squeeze import finger_dofs
 from .types import HandModel, ObjectModel
 
@@ -71,11 +70,10 @@ def depenetrate(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> np.
         cand[:, 9 + dofs] += np.tile(fractions, len(rows))[:, None] * toward_open
         _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, chk_opt), opt).reshape(len(rows), steps))
     rows = np.flatnonzero(v > 1.0)
-    if len(rows) and opt.depenetrate_retreat_mm > 0:
-        R_pr, _ = palm_in_root(hand, hand.open_q)
-        approach = np.einsum("bij,j->bi", r6_to_matrix(pose[rows, 3:9]), R_pr @ hand.approach_axis)  # object frame
-        back = 1e-3 * opt.depenetrate_retreat_mm * np.arange(1, steps + 1) / steps
-        cand = np.repeat(pose[rows], steps, axis=0)
-        cand[:, :3] -= np.repeat(approach, steps, axis=0) * np.tile(back, len(rows))[:, None]
+    if len(rows) and opt.depenetrate_retreat_mm > 0:  # the wrist backed off along the approach axis, joints kept
+        backs = 1e-3 * opt.depenetrate_retreat_mm * np.arange(1, steps + 1) / steps
+        cand = np.stack([pregrasp_poses(hand, pose[rows], opt.replace(pregrasp_backoff=float(b),
+                                                                      pregrasp_open_fraction=0.0))
+                         for b in backs], axis=1).reshape(len(rows) * steps, -1)
         _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, chk_opt), opt).reshape(len(rows), steps))
     return pose

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .checks import within_penetration_limits
 from .grasps import Grasps
 from .options import PlanOptions
 from .planner import plan
@@ -25,13 +26,10 @@ __all__ = ["plan_held", "geometric_gate"]
 
 def geometric_gate(grasps: Grasps, options: PlanOptions) -> np.ndarray:
     """bool [B]: the grasps whose penetration, self-penetration and approach penetration are within options'
-    limits (the part of checks.is_valid that plan_held keeps)."""
-    ok = np.asarray(grasps.penetration_mm, dtype=np.float64) <= options.max_penetration_mm
-    ok &= np.asarray(grasps.terms["self_penetration_mm"], dtype=np.float64) <= options.max_self_penetration_mm
-    approach = options.max_approach_penetration_mm
-    if np.isfinite(approach):
-        ok &= np.asarray(grasps.terms["approach_penetration_mm"], dtype=np.float64) <= approach
-    return ok
+    limits (checks.within_penetration_limits, the part of checks.is_valid that plan_held keeps)."""
+    return within_penetration_limits({"penetration_mm": grasps.penetration_mm,
+                                      "self_penetration_mm": grasps.terms["self_penetration_mm"],
+                                      "approach_penetration_mm": grasps.terms["approach_penetration_mm"]}, options)
 
 
 def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | None = None, sim_options=None,

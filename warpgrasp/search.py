@@ -43,11 +43,11 @@ import warp as wp
 
 from .contact_maps import GAMMA, SHARPNESS
 from .devices import check_same_device
-from .hand_geometry import link_fk_numpy
 from .kernels import contact_map as cmap_kernels
 from .kernels import energies, matching, optim, scene as scene_kernels
 from .kernels.kinematics import kinematics
 from .kinematics import check_pose
+from .seeds import palm_in_root
 from .types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["Search", "Term", "TERMS", "register_term", "PLAN_TERMS", "SCENE_TERMS", "FIT_TERMS", "ContactTarget",
@@ -212,8 +212,7 @@ def rotation_rate_scale(hand: HandModel) -> float:
     rotation turns the hand about its root link, so a root far from the palm (a hand inside a scene file, or on an
     arm: gymnasium-robotics' Shadow MJCF 1.39 m, pybullet's Panda 0.66 m) would swing the palm by metres per
     radian and the search would throw the hand off the object."""
-    R, t = link_fk_numpy(hand.description, hand.dof_names, hand.open_q)
-    lever = float(np.linalg.norm(t[hand.palm_link]))
+    lever = float(np.linalg.norm(palm_in_root(hand, hand.open_q)[1]))
     return min(1.0, ROTATION_LEVER / lever) if lever > 0 else 1.0
 
 
