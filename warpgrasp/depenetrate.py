@@ -1,9 +1,10 @@
 """Depenetration: back a grasp out of the object, and its fingers out of each other, before the squeeze refinement.
 
-The local search settles where the attraction (E_p) and the barriers balance, which on YCB scans leaves a
-millimetre or so of penetration in a third to a half of Barrett's, Allegro's and LEAP's grasps, and on small objects
-fingertips that wrap around press into each other (self-penetration 2-5 mm; bench/results/quality-defaults-cpu-
-2026-12-16.json). Both fail the final check's limits, though most of those grasps hold in the shake test.
+The local search settles where the attraction (E_p) and the barriers balance. On YCB scans that leaves more than
+1 mm of penetration (up to 4 mm) in 20-29% of Barrett's, Allegro's and LEAP's grasps, and on small objects
+fingertips that wrap around press into each other (self-penetration over 2 mm in 35% of Barrett's and 23% of
+LEAP's grasps; bench/results/quality-defaults-cpu-2026-12-16.json). Both fail the final check's limits, though
+most of those grasps hold in the shake test.
 
 For each grasp over PlanOptions.max_penetration_mm or max_self_penetration_mm, one finger group at a time
 (squeeze.finger_dofs), its joints move toward the open pose by the fractions `depenetrate_reach` x (1..steps) /
