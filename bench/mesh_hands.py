@@ -1,13 +1,15 @@
 """Mesh hands against the same hand built from primitives (issue 17, "mesh hands": at most 1.5x).
 
     python bench/mesh_hands.py [--hands FILE ...] [--object 005_tomato_soup_can] [--batch 16] [--device cpu]
+        [--rounds 3]
 
 Per third-party hand file (default: robosuite-models' Schunk SVH MJCF, 15 mesh shapes, and pybullet's Franka Panda
 URDF), three variants of the SAME description, same seeds:
 - "mesh, BVH": mesh shapes queried through their BVHs everywhere (load_hand(mesh_grids=False), the code before);
 - "mesh, grids": the search reads each mesh's signed-distance grid (warpgrasp.hand_grids; the default);
 - "boxes": every mesh shape replaced by its bounding box in the shape frame (the same hand from primitives).
-Planning seconds are the second of two identical calls (the first compiles); valid counts use the default rule.
+Planning seconds: the best of --rounds identical calls per variant, the variants interleaved, after one call that
+compiles; valid counts use the default rule.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ def main(argv=None) -> int:
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--device", default="cpu")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rounds", type=int, default=3, help="timed plans per variant, interleaved; the best is the row")
     p.add_argument("--out", default="mesh-hands")
     args = p.parse_args(argv)
 
@@ -83,20 +86,27 @@ def main(argv=None) -> int:
 
     obj = quiet_object(args.object, args.device)
     rows, written = [], None
+    variants = ("mesh, BVH", "mesh, grids", "boxes")
     for path in args.hands or default_hands():
-        for variant in ("mesh, BVH", "mesh, grids", "boxes"):
+        hands, load_s, seconds, grasps = {}, {}, {v: [] for v in variants}, {}
+        for variant in variants:
             t = time.perf_counter()
-            hand = load_variant(path, variant, args.device)
-            load_s = time.perf_counter() - t
-            wg.plan(hand, obj, args.batch, seed=args.seed)  # compile
-            t = time.perf_counter()
-            g = wg.plan(hand, obj, args.batch, seed=args.seed)
-            sec = time.perf_counter() - t
+            hands[variant] = load_variant(path, variant, args.device)
+            load_s[variant] = time.perf_counter() - t
+            wg.plan(hands[variant], obj, args.batch, seed=args.seed)  # compile
+        for _ in range(args.rounds):  # the variants interleaved, so that all see the same machine load
+            for variant in variants:
+                t = time.perf_counter()
+                grasps[variant] = wg.plan(hands[variant], obj, args.batch, seed=args.seed)
+                seconds[variant].append(time.perf_counter() - t)
+        for variant in variants:
+            hand, g, sec = hands[variant], grasps[variant], min(seconds[variant])
             kinds = {}
             for s in hand.description.shapes:
                 kinds[s.kind] = kinds.get(s.kind, 0) + 1
             rows.append({"hand": os.path.basename(path), "variant": variant, "dof": hand.dof, "shapes": kinds,
-                         "batch": args.batch, "load_s": load_s, "plan_s": sec, "grasps_per_s": args.batch / sec,
+                         "batch": args.batch, "load_s": load_s[variant], "plan_s": sec,
+                         "plan_s_all": seconds[variant], "grasps_per_s": args.batch / sec,
                          "valid": int(g.valid.sum())})
             print({k: v for k, v in rows[-1].items()}, file=sys.stderr, flush=True)
         base = next(r for r in rows[-3:] if r["variant"] == "boxes")

@@ -63,6 +63,7 @@ def main():
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--name", default=None, help="result file name (default side_by_side-<hand file stem>)")
     a = p.parse_args()
     runs = {"before": [], "after": []}
     poses = {}
@@ -82,7 +83,7 @@ def main():
     same = bool(np.array_equal(poses["before"], poses["after"]))
     print(markdown(rows, ["code", "hand", "batch", "best_s", "median_s", "grasps_per_s", "valid_per_s", "valid"]))
     print("identical poses:", same)
-    print("saved", save(f"side_by_side-{a.hand}", a.device, {"machine": machine(a.device), "rows": rows,
+    print("saved", save(a.name or f"side_by_side-{os.path.splitext(os.path.basename(a.hand))[0]}", a.device, {"machine": machine(a.device), "rows": rows,
                                                             "identical_poses": same, "rounds": a.rounds}))
 
 

@@ -35,11 +35,12 @@ class HandShapes:
     link_bound_radius: wp.array(dtype=float)  # [L] m (-1 for links without shapes)
     link_pair_mask: wp.array2d(dtype=int)  # [L, L] 1 where link a's points are checked against link b's shapes
     # signed-distance grids of mesh shapes (shape frame; hand_model.mesh_shape_grids), read in place of the mesh's
-    # BVH by the search's barriers; the final check's depths always query the mesh
+    # BVH by the search's barriers; the final check's depths query the mesh wherever the grid cannot prove p outside
     shape_grid_start: wp.array(dtype=int)  # [S] offset of the shape's nodes in grid_values (-1: no grid)
     shape_grid_dims: wp.array(dtype=wp.vec3i)  # [S] nodes along x, y, z
     shape_grid_origin: wp.array(dtype=wp.vec3)  # [S] m, shape frame, node (0, 0, 0)
     shape_grid_inv_h: wp.array(dtype=float)  # [S] 1 / spacing, 1/m
+    shape_grid_proof: wp.array(dtype=int)  # [S] 1: closed mesh, its grid may prove points outside (check depths)
     grid_values: wp.array(dtype=wp.vec4)  # every grid's nodes (d m, outward normal), x-major
 
 
@@ -143,13 +144,32 @@ def posed_shape_barrier(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shapes: H
 
 
 @wp.func
+def grid_proves_outside(shapes: HandShapes, s: int, p: wp.vec3) -> bool:
+    """Whether mesh shape s's grid shows p (shape frame) outside the mesh for certain. A closed mesh's signed distance
+    f is 1-Lipschitz and the grid's trilinear value is a weighted mean of f at 8 nodes within h sqrt(3) of p (nodes past
+    the query's reach store a lower bound), so grid value > h sqrt(3) means f(p) > 0. False without a grid or
+    outside it."""
+    start = shapes.shape_grid_start[s]
+    if shapes.shape_type[s] != SHAPE_MESH or start < 0 or shapes.shape_grid_proof[s] == 0:
+        return False
+    c = grid_closest_point(shapes.grid_values, start, shapes.shape_grid_dims[s], shapes.shape_grid_origin[s],
+                           shapes.shape_grid_inv_h[s], p)
+    if c[3] <= 0.0:  # outside the grid (0) or inside the mesh (-1)
+        return False
+    return wp.length(p - wp.vec3(c[0], c[1], c[2])) > 1.7320508 / shapes.shape_grid_inv_h[s] + 1.0e-6
+
+
+@wp.func
 def posed_shape_depth(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, shapes: HandShapes, s: int) -> float:
-    """Depth (m, >= 0) of world point x inside shape s of a posed link (0 outside its bound sphere); exact (no
-    grids): the checks read it."""
+    """Depth (m, >= 0) of world point x inside shape s of a posed link (0 outside its bound sphere); exact: the
+    checks read it. A mesh shape's grid only skips points it proves outside (grid_proves_outside), the rest query
+    the mesh."""
     centre = link_t + link_R * shapes.shape_pos[s]
     bound = shapes.shape_bound_radius[s]
     if wp.length(x - centre) < bound:
         local = wp.transpose(link_R * shapes.shape_rot[s]) * (x - centre)
+        if grid_proves_outside(shapes, s, local):
+            return 0.0
         return wp.max(0.0, -hand_shape_distance(shapes, s, local, bound, False))
     return 0.0
 

@@ -20,7 +20,7 @@ from warpgrasp import energy_reference as ref  # noqa: E402
 from warpgrasp.kernels import barriers as kb  # noqa: E402
 from warpgrasp.kernels import energies as ke  # noqa: E402
 from warpgrasp.kernels import matching as km  # noqa: E402
-from warpgrasp.kernels.hand_shapes import HandShapes, hand_shape_distance  # noqa: E402
+from warpgrasp.kernels.hand_shapes import HandShapes, grid_proves_outside, hand_shape_distance  # noqa: E402
 from warpgrasp.kinematics import forward_kinematics, transform_samples  # noqa: E402
 from warpgrasp.rotations import matrix_to_r6, random_rotations  # noqa: E402
 from conftest import panda_urdf  # noqa: E402
@@ -633,6 +633,64 @@ def _shape_distance_kernel(shapes: HandShapes, s: int, points: wp.array(dtype=wp
                            out: wp.array(dtype=float)):
     i = wp.tid()
     out[i] = hand_shape_distance(shapes, s, points[i], 1.0, use_grid != 0)
+
+
+@wp.kernel
+def _proves_outside_kernel(shapes: HandShapes, s: int, points: wp.array(dtype=wp.vec3), out: wp.array(dtype=int)):
+    i = wp.tid()
+    out[i] = wp.where(grid_proves_outside(shapes, s, points[i]), 1, 0)
+
+
+@pytest.mark.skipif(not os.path.isfile(PANDA_URDF), reason="pybullet_data panda not installed")
+def test_mesh_grids_keep_check_depths_exact():
+    """The checks' depths skip a mesh query only where the shape's grid proves the point outside (grid value >
+    h sqrt(3) on a closed mesh): every point it skips lies outside the mesh by trimesh, it skips most points of the grid more than
+    2 h sqrt(3) off the surface, never an open mesh's, and the planner's penetration and self-penetration depths are the same
+    bit for bit with grids and without (exact BVH queries only)."""
+    import trimesh
+
+    from warpgrasp.checks import measure
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        panda = warpgrasp.load_hand(PANDA_URDF, device=DEV)
+        exact = warpgrasp.load_hand(PANDA_URDF, device=DEV, mesh_grids=False)
+    proof = panda.shapes.shape_grid_proof.numpy()
+    rng = np.random.default_rng(5)
+    for s, sh in enumerate(panda.description.shapes):
+        if sh.kind != "mesh":
+            continue
+        m = trimesh.Trimesh(sh.vertices, sh.faces, process=True)
+        assert proof[s] == int(m.is_watertight), s
+        pts, face = trimesh.sample.sample_surface(m, 300, seed=s)
+        pts = pts + m.face_normals[face] * rng.uniform(-0.004, 0.02, size=(len(pts), 1))
+        out = wp.zeros(len(pts), dtype=int, device=DEV)
+        wp.launch(_proves_outside_kernel, dim=len(pts), device=DEV,
+                  inputs=[panda.shapes, s, wp.array(pts.astype(np.float32), dtype=wp.vec3, device=DEV)], outputs=[out])
+        skipped = out.numpy() > 0
+        if not proof[s]:
+            assert not skipped.any()
+            continue
+        assert not m.contains(pts[skipped]).any()
+        h = 1.0 / panda.shapes.shape_grid_inv_h.numpy()[s]
+        lo = panda.shapes.shape_grid_origin.numpy()[s]
+        hi = lo + h * (panda.shapes.shape_grid_dims.numpy()[s] - 1)
+        in_grid = np.all((pts > lo) & (pts < hi), axis=1)
+        far = in_grid & (trimesh.proximity.signed_distance(m, pts) < -2 * np.sqrt(3) * h)  # trimesh: < 0 outside
+        assert far.sum() > 20 and skipped[far].mean() > 0.9, (s, far.sum(), skipped[far].mean())
+
+    can = warpgrasp.load_object("can", device=DEV)
+    pose = np.zeros((24, panda.pose_size))
+    pose[:, 3], pose[:, 7] = 1.0, 1.0
+    pose[:12, 9:] = panda.open_q
+    pose[12:, 9:] = [2.37368, -1.46608, 2.37368, -0.31416, 2.37368, 3.43134, -2.37368, 0.036]
+    R, t = ref.link_frames(panda, pose)
+    pose[:, :3] = -t[:, panda.palm_link] + rng.normal(scale=0.03, size=(24, 3))
+    opt = warpgrasp.PlanOptions()
+    a, b = measure(panda, can, pose, opt), measure(exact, can, pose, opt)
+    assert np.sum(a["penetration_mm"] > 0) >= 6
+    for key in ("penetration_mm", "self_penetration_mm"):
+        np.testing.assert_array_equal(a[key], b[key])
 
 
 @pytest.mark.skipif(not os.path.isfile(PANDA_URDF), reason="pybullet_data panda not installed")

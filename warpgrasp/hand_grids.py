@@ -5,7 +5,8 @@ Per mesh shape, one dense grid over the mesh's bounding box (shape frame) grown 
 MESH_GRID_SPACING (coarser for big meshes, so that no grid exceeds MESH_GRID_MAX_NODES). Each node holds the signed
 distance and outward normal of the nearest surface point (kernels/hand_shapes.py mesh_grid_kernel, the same
 winding-number query the exact path makes); a query reads d and n by trilinear interpolation and takes p - d n as the
-closest point. Points outside a grid, and every final-check depth, still query the mesh.
+closest point. Points outside a grid, and every final-check depth, still query the mesh; there a closed mesh's grid
+only skips the points it proves outside (kernels/hand_shapes.py grid_proves_outside), so the depths stay exact.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ def no_grids(count: int, device) -> dict:
                 shape_grid_dims=wp.zeros(count, dtype=wp.vec3i, device=device),
                 shape_grid_origin=wp.zeros(count, dtype=wp.vec3, device=device),
                 shape_grid_inv_h=wp.zeros(count, dtype=float, device=device),
+                shape_grid_proof=wp.zeros(count, dtype=int, device=device),
                 grid_values=wp.zeros(1, dtype=wp.vec4, device=device))
 
 
@@ -40,6 +42,7 @@ def mesh_shape_grids(shapes, meshes, device, spacing: float = MESH_GRID_SPACING,
     dims = np.zeros((count, 3), np.int32)
     origin = np.zeros((count, 3), np.float32)
     inv_h = np.zeros(count, np.float32)
+    proof = np.zeros(count, np.int32)
     parts, offset = [], 0
     for s, (shape, mesh) in enumerate(zip(shapes, meshes)):
         if mesh is None:
@@ -58,6 +61,7 @@ def mesh_shape_grids(shapes, meshes, device, spacing: float = MESH_GRID_SPACING,
                   outputs=[values])
         parts.append(values.numpy())
         start[s], dims[s], origin[s], inv_h[s] = offset, n, lo, 1.0 / h
+        proof[s] = int(_closed(shape))
         offset += len(values)
     if not parts:
         return no_grids(count, device)
@@ -65,4 +69,12 @@ def mesh_shape_grids(shapes, meshes, device, spacing: float = MESH_GRID_SPACING,
                 shape_grid_dims=wp.array(dims, dtype=wp.vec3i, device=device),
                 shape_grid_origin=wp.array(origin, dtype=wp.vec3, device=device),
                 shape_grid_inv_h=wp.array(inv_h, dtype=float, device=device),
+                shape_grid_proof=wp.array(proof, dtype=int, device=device),
                 grid_values=wp.array(np.concatenate(parts), dtype=wp.vec4, device=device))
+
+
+def _closed(shape) -> bool:
+    """Whether a mesh shape is watertight (vertices merged first: mesh files often repeat them per face)."""
+    import trimesh
+
+    return bool(trimesh.Trimesh(shape.vertices, shape.faces, process=True).is_watertight)
