@@ -12,7 +12,8 @@ in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
 - "relax, pregrasp half open": relax with the pregrasp's fingers half open (PlanOptions' default before the 3%
   pregrasp; relax keeps the grasp's wrist).
 Each row: success per protocol, valid (the fit's rule after finishing), usable (valid and held under the strict
-protocol), failures, penetration. Writes bench/results/<--out>-cpu-<date>.json after every pair.
+protocol), failures, penetration. `--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's
+samples: recorded maps of the object from the pack (any hand / the fitted hand's own), or 8 copies of their mean. Writes bench/results/<--out>-cpu-<date>.json after every pair.
 
 bench/results/gendex-finish-cpu-2026-12-16.json was measured with the code before these finishing steps were
 defaults (commit d52a697), where its variants were: "fit pregrasp" (relax; the back-off pregrasp the fit gave),
@@ -34,6 +35,7 @@ from common import machine, markdown, quiet_hand, quiet_object, save  # noqa: E4
 
 SELECTION_OBJECTS = ["005_tomato_soup_can", "014_lemon", "061_foam_brick"]  # the CVAE's selection objects: not
 # trained on and not the held-out test objects (warpgrasp.datasets.object_sets.YCB_MULTIHAND_TEST)
+MAP_SOURCES = ("cvae", "data", "data-hand", "mean")
 VARIANTS = ("relax", "squeeze, relax", "relax, squeeze", "relax, pregrasp half open")
 
 
@@ -56,6 +58,33 @@ def finish(hand, obj, fitted, variant, popt):
     return g
 
 
+def object_maps(args, model, obj, hand_name):
+    """[num, N] maps for `obj` from args.maps (see --maps), float64; None where 'data-hand' has none."""
+    import numpy as np
+    from warpgrasp.cvae import sample_contact_maps
+    from warpgrasp.cvae.model import sharpen_maps
+
+    if args.maps == "cvae":
+        return np.asarray(sample_contact_maps(model, obj, args.num, seed=args.seed), dtype=np.float64)
+    pack = np.load(args.pack)
+    names = [str(n) for n in pack["object_names"]]
+    if obj.name not in names:
+        raise SystemExit(f"--pack {args.pack} has no maps of {obj.name}")
+    i = names.index(obj.name)
+    if not np.allclose(pack["points"][i], np.asarray(obj.surface_points), atol=1e-6):
+        raise SystemExit(f"--pack {args.pack}: {obj.name}'s points differ from the object's surface samples")
+    mine = pack["object_index"] == i
+    if args.maps == "data-hand":
+        mine &= pack["hands"] == hand_name
+        if not mine.any():
+            return None
+    recorded = pack["maps"][mine].astype(np.float64)
+    if args.maps == "mean":
+        return np.repeat(sharpen_maps(recorded.mean(axis=0, keepdims=True)), args.num, axis=0)
+    pick = np.random.default_rng(args.seed).choice(len(recorded), size=args.num, replace=len(recorded) < args.num)
+    return sharpen_maps(recorded[pick]).astype(np.float64)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow"])
@@ -66,14 +95,22 @@ def main(argv=None) -> int:
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--model", default=None, help="CVAE checkpoint (default: the shipped one)")
+    p.add_argument("--maps", default="cvae", choices=MAP_SOURCES,
+                   help="where the fitted maps come from: the CVAE's samples (default), or, as controls, --num of "
+                        "the --pack's recorded maps of the object ('data': an oracle CVAE; 'data-hand': only maps the "
+                        "fitted hand recorded, pairs without one skipped) or their mean ('mean': a CVAE whose latent "
+                        "is ignored); all sharpened like the CVAE's")
+    p.add_argument("--pack", default=None, help="contact-map pack (.npz of warpgrasp.cvae.packs) for --maps data/mean")
     p.add_argument("--out", default="gendex-finish")
     args = p.parse_args(argv)
+    if args.maps != "cvae" and not args.pack:
+        p.error(f"--maps {args.maps} needs --pack")
 
     import numpy as np
     import warp as wp
 
     wp.config.quiet = True
-    from warpgrasp.cvae import SHIPPED_WEIGHTS, load_model, sample_contact_maps
+    from warpgrasp.cvae import SHIPPED_WEIGHTS, load_model
     from warpgrasp.gendex import FitOptions, fit_contact_map
     from warpgrasp.gendex.fit import fit_check_options
     from warpgrasp.sim import SimOptions, validate
@@ -88,7 +125,10 @@ def main(argv=None) -> int:
         for obj_name in args.objects:
             obj = quiet_object(obj_name)
             t = time.perf_counter()
-            maps = np.asarray(sample_contact_maps(model, obj, args.num, seed=args.seed), dtype=np.float64)
+            maps = object_maps(args, model, obj, hand_name)
+            if maps is None:
+                print(f"{hand_name} / {obj.name}: no recorded maps of this hand, skipped", file=sys.stderr)
+                continue
             fitted = fit_contact_map(hand, obj, maps, num_starts=args.starts, steps=args.steps, seed=args.seed,
                                      options=opt)
             fit_s = time.perf_counter() - t
