@@ -101,6 +101,8 @@ def main(argv=None) -> int:
                         "fitted hand recorded, pairs without one skipped) or their mean ('mean': a CVAE whose latent "
                         "is ignored); all sharpened like the CVAE's")
     p.add_argument("--pack", default=None, help="contact-map pack (.npz of warpgrasp.cvae.packs) for --maps data/mean")
+    p.add_argument("--fit-option", action="append", default=[], metavar="NAME=VALUE",
+                   help="a FitOptions field for the fit (repeatable), e.g. lr_decay=0.99")
     p.add_argument("--out", default="gendex-finish")
     args = p.parse_args(argv)
     if args.maps != "cvae" and not args.pack:
@@ -117,8 +119,10 @@ def main(argv=None) -> int:
 
     info = machine("cpu")
     model = load_model(args.model or SHIPPED_WEIGHTS, device="cpu")
-    opt = FitOptions(squeeze_refine_steps=0)  # the fit alone; the variants finish it
-    popt = fit_check_options(FitOptions())
+    changes = {k: int(v) if v.lstrip("-").isdigit() else float(v)
+               for k, v in (item.split("=", 1) for item in args.fit_option)}
+    opt = FitOptions(**changes).replace(squeeze_refine_steps=0)  # the fit alone; the variants finish it
+    popt = fit_check_options(FitOptions(**changes))
     rows = []
     for hand_name in args.hands:
         hand = quiet_hand(hand_name)
