@@ -127,6 +127,18 @@ UNTUNED_OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "07
 PLANNER_SELECTION_OBJECTS = ["005_tomato_soup_can", "013_apple", "003_cracker_box", "025_mug"]  # squeeze_modes'
 
 
+def parse_changes(text: str) -> dict:
+    """'iterations=20,ls_iterations=20' -> {'iterations': 20, 'ls_iterations': 20} (numbers, or strings)."""
+    out = {}
+    for item in filter(None, (t.strip() for t in (text or "").split(","))):
+        name, _, value = item.partition("=")
+        try:
+            out[name.strip()] = int(value) if value.strip().lstrip("-").isdigit() else float(value)
+        except ValueError:
+            out[name.strip()] = value.strip()
+    return out
+
+
 def pair_parser(doc: str, objects: list, out: str, variants=None):
     """argparse parser of a per-(hand, object) bench: --hands --objects --num --seed --out, and --variants (names
     of `variants`, all by default) when given."""

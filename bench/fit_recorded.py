@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import machine, markdown, quiet_hand, quiet_object, save  # noqa: E402
+from common import machine, markdown, parse_changes, quiet_hand, quiet_object, save  # noqa: E402
 
 HELD_OUT = ["007_tuna_fish_can", "016_pear", "021_bleach_cleanser", "025_mug", "054_softball"]
 
@@ -50,8 +50,7 @@ def main(argv=None) -> int:
     from warpgrasp.cvae.model import sharpen_maps
     from warpgrasp.gendex import FitOptions, fit_contact_map
 
-    changes = {k: int(v) if v.lstrip("-").isdigit() else float(v)
-               for k, v in (item.split("=", 1) for item in args.fit_option)}
+    changes = parse_changes(",".join(args.fit_option))
     opt = FitOptions(**changes)
     pack = np.load(args.pack)
     names = [str(n) for n in pack["object_names"]]

@@ -13,7 +13,8 @@ in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
   pregrasp; relax keeps the grasp's wrist).
 Each row: success per protocol, valid (the fit's rule after finishing), usable (valid and held under the strict
 protocol), failures, penetration. `--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's
-samples: recorded maps of the object from the pack (any hand / the fitted hand's own), or 8 copies of their mean. Writes bench/results/<--out>-cpu-<date>.json after every pair.
+samples: recorded maps of the object from the pack (any hand / the fitted hand's own), or --num copies of their
+mean. Writes bench/results/<--out>-cpu-<date>.json after every pair.
 
 bench/results/gendex-finish-cpu-2026-12-16.json was measured with the code before these finishing steps were
 defaults (commit d52a697), where its variants were: "fit pregrasp" (relax; the back-off pregrasp the fit gave),
@@ -31,7 +32,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.dirname(HERE))
 
-from common import machine, markdown, quiet_hand, quiet_object, save  # noqa: E402
+from common import machine, markdown, parse_changes, quiet_hand, quiet_object, save  # noqa: E402
 
 SELECTION_OBJECTS = ["005_tomato_soup_can", "014_lemon", "061_foam_brick"]  # the CVAE's selection objects: not
 # trained on and not the held-out test objects (warpgrasp.datasets.object_sets.YCB_MULTIHAND_TEST)
@@ -58,15 +59,15 @@ def finish(hand, obj, fitted, variant, popt):
     return g
 
 
-def object_maps(args, model, obj, hand_name):
-    """[num, N] maps for `obj` from args.maps (see --maps), float64; None where 'data-hand' has none."""
+def object_maps(args, model, pack, obj, hand_name):
+    """[num, N] maps for `obj` from args.maps (see --maps; pack: the --pack arrays), float64; None where
+    'data-hand' has none."""
     import numpy as np
     from warpgrasp.cvae import sample_contact_maps
     from warpgrasp.cvae.model import sharpen_maps
 
     if args.maps == "cvae":
         return np.asarray(sample_contact_maps(model, obj, args.num, seed=args.seed), dtype=np.float64)
-    pack = np.load(args.pack)
     names = [str(n) for n in pack["object_names"]]
     if obj.name not in names:
         raise SystemExit(f"--pack {args.pack} has no maps of {obj.name}")
@@ -119,17 +120,17 @@ def main(argv=None) -> int:
 
     info = machine("cpu")
     model = load_model(args.model or SHIPPED_WEIGHTS, device="cpu")
-    changes = {k: int(v) if v.lstrip("-").isdigit() else float(v)
-               for k, v in (item.split("=", 1) for item in args.fit_option)}
+    changes = parse_changes(",".join(args.fit_option))
     opt = FitOptions(**changes).replace(squeeze_refine_steps=0)  # the fit alone; the variants finish it
     popt = fit_check_options(FitOptions(**changes))
+    pack = dict(np.load(args.pack)) if args.maps != "cvae" else None  # read once, every pair indexes it
     rows = []
     for hand_name in args.hands:
         hand = quiet_hand(hand_name)
         for obj_name in args.objects:
             obj = quiet_object(obj_name)
             t = time.perf_counter()
-            maps = object_maps(args, model, obj, hand_name)
+            maps = object_maps(args, model, pack, obj, hand_name)
             if maps is None:
                 print(f"{hand_name} / {obj.name}: no recorded maps of this hand, skipped", file=sys.stderr)
                 continue

@@ -27,7 +27,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.dirname(HERE))
 
-from common import machine, markdown, object_path, quiet_hand, save  # noqa: E402
+from common import machine, markdown, object_path, parse_changes, quiet_hand, save  # noqa: E402
 
 DEFAULT_OBJECTS = ["010_potted_meat_can", "014_lemon", "006_mustard_bottle", "077_rubiks_cube"]  # not used in tuning
 
@@ -263,18 +263,6 @@ def write(args, info, rows, agreement, levers) -> str:
                        "timed size); success = the protocol's verdict; mujoco_warp rows validate the grasps repeated "
                        f"{args.tile} time(s)"}
     return save(args.out or "validate", args.device, payload)
-
-
-def parse_changes(text: str) -> dict:
-    """'iterations=20,ls_iterations=20' -> {'iterations': 20, 'ls_iterations': 20} (numbers, or strings)."""
-    out = {}
-    for item in filter(None, (t.strip() for t in text.split(","))):
-        name, _, value = item.partition("=")
-        try:
-            out[name.strip()] = int(value) if value.strip().lstrip("-").isdigit() else float(value)
-        except ValueError:
-            out[name.strip()] = value.strip()
-    return out
 
 
 def tile_grasps(g, k: int):

@@ -19,16 +19,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import machine, markdown, object_path, quiet_hand, save  # noqa: E402
-
-
-def parse_changes(text: str) -> dict:
-    """"iterations=20,ls_iterations=20" -> {"iterations": 20, "ls_iterations": 20}."""
-    out = {}
-    for item in filter(None, (s.strip() for s in (text or "").split(","))):
-        k, v = item.split("=")
-        out[k.strip()] = float(v) if "." in v or "e" in v else int(v)
-    return out
+from common import machine, markdown, object_path, parse_changes, quiet_hand, save  # noqa: E402
 
 
 def flatten_trace(trace: dict, steps: int, prefix: str = "") -> dict:
