@@ -12,8 +12,10 @@ import warpgrasp as wg
 from warpgrasp.contact_maps import contact_map, contact_map_device, contact_map_reference
 from warpgrasp.errors import OptionsError
 from warpgrasp.gendex import FitOptions, fit_contact_map, random_starts
+from warpgrasp.gendex.fit import map_directions
 from warpgrasp.hand_geometry import link_fk_numpy
 from warpgrasp.rotations import axis_angle_to_matrix, matrix_to_r6, r6_to_matrix
+from warpgrasp.seeds import palm_in_root
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -127,6 +129,34 @@ def test_fit_recovers_a_known_contact_map(jaw, box):
     assert fitted < 0.03 and fitted < start_mae.min()
     assert g.penetration_mm.shape == (1,) and g.contact_count.shape == (1,) and g.valid.dtype == bool
     assert g.metadata["target_index"] == [0]
+
+
+def palm_positions(hand, poses):
+    """World palm origins [B, 3] of root poses [B, 9 + dof] at the open joints."""
+    _, t_pr = palm_in_root(hand, hand.open_q)
+    return poses[:, :3] + np.einsum("bij,j->bi", r6_to_matrix(poses[:, 3:9]), t_pr)
+
+
+def test_map_starts_face_the_map(jaw, box):
+    """start_direction "map": the starts of a map lit on the +x face start on that side (palm facing -x), those
+    of a map lit on -x on the other; random starts spread over both; a map-guided start without maps is refused."""
+    pts, _ = box.numpy_surface()
+    c = 0.5 * (box.bbox_min + box.bbox_max)
+    maps = np.stack([(pts[:, 0] > c[0] + 0.8 * (box.bbox_max[0] - c[0])).astype(float),
+                     (pts[:, 0] < c[0] - 0.8 * (c[0] - box.bbox_min[0])).astype(float)])
+    opt = FitOptions(start_direction="map")
+    u = map_directions(pts, c, maps, 64, np.random.default_rng(0), opt)
+    assert np.allclose(np.linalg.norm(u, axis=1), 1.0)
+    assert np.mean(u[:32, 0] > 0) > 0.95 and np.mean(u[32:, 0] < 0) > 0.95
+    starts = random_starts(jaw, box, 64, np.random.default_rng(0), opt, pts, maps)
+    palm = palm_positions(jaw, starts)
+    assert np.mean(palm[:32, 0] > c[0]) > 0.9 and np.mean(palm[32:, 0] < c[0]) > 0.9
+    plain = random_starts(jaw, box, 64, np.random.default_rng(0), FitOptions(), pts)
+    assert 0.2 < np.mean(palm_positions(jaw, plain)[:, 0] > c[0]) < 0.8
+    with pytest.raises(OptionsError):
+        random_starts(jaw, box, 4, np.random.default_rng(0), opt, pts)
+    with pytest.raises(OptionsError):
+        FitOptions(start_direction="up")
 
 
 def test_fit_batches_maps_and_checks_input(jaw, box):

@@ -48,20 +48,30 @@ from ..squeeze_force import squeeze_targets
 from ..types import HandModel, ObjectModel
 from .options import FitOptions
 
-__all__ = ["fit_contact_map", "random_starts", "fit_field", "fit_check_options", "FIT_TERMS"]
+__all__ = ["fit_contact_map", "random_starts", "map_directions", "fit_field", "fit_check_options", "FIT_TERMS"]
 
 
 def random_starts(hand: HandModel, obj: ObjectModel, count: int, rng: np.random.Generator,
-                  options: FitOptions | None = None, points: np.ndarray | None = None) -> np.ndarray:
-    """`count` start poses [count, 9 + dof]: a random direction u from the object centre (bbox centre), the palm
+                  options: FitOptions | None = None, points: np.ndarray | None = None,
+                  target_maps: np.ndarray | None = None) -> np.ndarray:
+    """`count` start poses [count, 9 + dof]: a direction u from the object centre (bbox centre), the palm
     origin at the object's support radius along u plus start_distance_scale * U(spec.palm_offset) beyond it,
     the palm approach axis along -u (facing the centre), a random roll, joints random within the limits
-    (lower + joint_init_scale * U(0, 1) * range, GenDexGrasp) or at the open pose."""
+    (lower + joint_init_scale * U(0, 1) * range, GenDexGrasp) or at the open pose.
+
+    u is uniform on the sphere (FitOptions.start_direction "random", GenDexGrasp), or with "map" points towards
+    object points drawn from each target map (target_maps [K, N], count = K x S, target-major; see
+    map_directions)."""
     opt = options or FitOptions()
     pts = obj.numpy_surface()[0] if points is None else np.asarray(points, dtype=np.float64)
     c = 0.5 * (obj.bbox_min + obj.bbox_max)
-    u = rng.normal(size=(count, 3))
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    if opt.start_direction == "map":
+        if target_maps is None:
+            raise OptionsError("FitOptions(start_direction='map') needs the target maps")
+        u = map_directions(pts, c, np.asarray(target_maps, dtype=np.float64), count, rng, opt)
+    else:
+        u = rng.normal(size=(count, 3))
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
     support = np.max((pts - c) @ u.T, axis=0)  # [count]
     lo, hi = hand.spec.palm_offset
     dist = support * opt.start_distance_scale + opt.start_distance_offset + rng.uniform(lo, hi, size=count)
@@ -147,6 +157,24 @@ def _check_target(target_map, N: int) -> np.ndarray:
     return t
 
 
+def map_directions(points: np.ndarray, centre: np.ndarray, target_maps: np.ndarray, count: int,
+                   rng: np.random.Generator, options: FitOptions) -> np.ndarray:
+    """Unit start directions [count, 3], count / K per map (target-major): from the centre towards an object
+    point drawn with probability ~ C^start_map_power of that map, turned by Gaussian noise of start_map_jitter
+    rad. A map with no contact (all ~0) draws uniformly."""
+    K = len(target_maps)
+    if count % K:
+        raise OptionsError(f"{count} starts do not split evenly over {K} maps")
+    S = count // K
+    w = np.clip(target_maps, 0.0, None) ** options.start_map_power + 1e-12
+    w /= w.sum(axis=1, keepdims=True)
+    idx = np.concatenate([rng.choice(len(points), size=S, p=w[k]) for k in range(K)])
+    u = points[idx] - centre
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    u = u + options.start_map_jitter * rng.normal(size=u.shape)  # small-angle turn of ~jitter rad
+    return u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+
+
 def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: int | None = None,
                     steps: int | None = None, seed: int = 0, options: FitOptions | None = None, points=None,
                     normals=None, start_poses: np.ndarray | None = None, return_all: bool = False,
@@ -175,7 +203,7 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
     K = len(target)
     rng = np.random.default_rng(seed)
     if start_poses is None:
-        pose0 = random_starts(hand, obj, K * S, rng, opt, pts.numpy())
+        pose0 = random_starts(hand, obj, K * S, rng, opt, pts.numpy(), target)
     else:
         pose0 = check_pose(hand, start_poses, "start_poses")
         if len(pose0) != K * S:

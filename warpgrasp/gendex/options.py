@@ -42,6 +42,12 @@ class FitOptions(Options):
     lr_decay: float = 1.0
     # random starts (code: 32 particles)
     num_starts: int = 32
+    start_direction: str = "random"  # "random": uniform on the sphere (code); "map": from the centre towards
+    # object points drawn with probability ~ C^start_map_power of the target map, start_map_jitter rad of noise
+    # (ours). measured on the selection objects: strict 50.0% vs 52.8% random, fits no nearer the recorded grasps
+    # (bench/results/gendex-finish-selection-start-map-cpu-2026-12-17.json, fit-recorded-start-map-...), so off
+    start_map_power: float = 4.0
+    start_map_jitter: float = 0.3  # rad, std of the direction's perturbation
     start_distance_scale: float = 1.2  # palm at this times the object's support radius along the start direction
     start_distance_offset: float = 0.0  # m, added to that distance
     joint_init: str = "random"  # "random": lower + joint_init_scale * U(0, 1) * range (code); "open": open pose
@@ -73,11 +79,13 @@ class FitOptions(Options):
     field_band: float = 0.005  # m past the bounding box (> penetration_margin)
 
     def __post_init__(self):
-        check_numbers(self, skip=("contact_loss", "joint_init", "object_field"), allow_bool=False)
+        check_numbers(self, skip=("contact_loss", "joint_init", "start_direction", "object_field"), allow_bool=False)
         if not isinstance(self.object_field, bool):
             raise OptionsError(f"FitOptions.object_field must be True or False, got {self.object_field!r}")
         if self.contact_loss not in ("l1", "l2"):
             raise OptionsError(f"FitOptions.contact_loss must be 'l1' or 'l2', got {self.contact_loss!r}")
+        if self.start_direction not in ("random", "map"):
+            raise OptionsError(f"FitOptions.start_direction must be 'random' or 'map', got {self.start_direction!r}")
         if self.joint_init not in ("random", "open"):
             raise OptionsError(f"FitOptions.joint_init must be 'random' or 'open', got {self.joint_init!r}")
         check_positive(self, ["steps", "lr_translation", "lr_rotation", "lr_joint", "num_starts", "grad_clip",
@@ -90,7 +98,7 @@ class FitOptions(Options):
             value = getattr(self, name)
             if value < 0 or value != int(value):
                 raise OptionsError(f"FitOptions.{name} must be a whole number >= 0, got {value}")
-        check_nonnegative(self, ["weight_contact", "weight_penetration", "weight_joint_limit", "weight_self_collision",
+        check_nonnegative(self, ["start_map_power", "start_map_jitter", "weight_contact", "weight_penetration", "weight_joint_limit", "weight_self_collision",
                                  "penetration_margin", "max_penetration_mm", "min_contact_links"])
         check_within(self, ["joint_margin_fraction", "joint_init_scale"])
         if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
