@@ -8,8 +8,10 @@ Per object and variant: the parts' count, the time to decompose, and the OUTWARD
 parts' outer surface (not inside another part) and their distance to the mesh where they lie outside it (mm,
 p50 / p90 / p99 / max). A collider that stands proud of the mesh makes grasps planned on the mesh start deep in
 MuJoCo. Per (hand, object): plan `num` grasps once (PlanOptions defaults), validate EVERY planned grasp with each
-variant (nothing else changes): held counts, failures, start depth in MuJoCo, validation seconds. Written after
-every pair (bench/results/<out>-cpu-<date>.json).
+variant (nothing else changes): held counts, failures, start depth in MuJoCo, validation seconds, and the share
+of verdicts equal to those under --reference (a fine decomposition: how much of a verdict is the collider's, the
+way issue 15 asks simulation settings to be chosen; a second fine variant shows how converged the reference is).
+Written after every pair (bench/results/<out>-cpu-<date>.json).
 """
 
 import time
@@ -19,8 +21,13 @@ import numpy as np
 from common import UNTUNED_OBJECTS, machine, markdown, pair_parser, pairs, per_hand, quiet_object, save
 
 VARIANTS = {
-    "vhacd 16": dict(decomposition="vhacd"),  # the default
-    "vhacd 32": dict(decomposition="vhacd", decomposition_max_parts=32),
+    "vhacd 8": dict(decomposition="vhacd", decomposition_max_parts=8),
+    "vhacd 16": dict(decomposition="vhacd", decomposition_max_parts=16),  # the default before 2026-12-17
+    "vhacd 32": dict(decomposition="vhacd", decomposition_max_parts=32),  # the default
+    "vhacd 64": dict(decomposition="vhacd", decomposition_max_parts=64),
+    # fine references: more parts on 4x V-HACD's default voxel count
+    "vhacd 128, 400k voxels": dict(decomposition="vhacd", decomposition_max_parts=128, decomposition_resolution=400000),
+    "vhacd 256, 400k voxels": dict(decomposition="vhacd", decomposition_max_parts=256, decomposition_resolution=400000),
     "coacd 0.05": dict(decomposition="coacd", coacd_threshold=0.05),
     "coacd 0.05, <= 16 parts": dict(decomposition="coacd", coacd_threshold=0.05, coacd_max_parts=16),
 }
@@ -76,8 +83,13 @@ def main():
     p.add_argument("--collision", default="auto", help="SimOptions.collision of every variant: auto (hulls for "
                                                        "nearly convex objects) or decomposition (always)")
     p.add_argument("--threads", type=int, default=0, help="MuJoCo C threads (0 = every core)")
+    p.add_argument("--reference", default="vhacd 128, 400k voxels", choices=list(VARIANTS),
+                   help="the variant whose verdicts the others are compared with (run even if not in --variants)")
     args = p.parse_args()
-    counts = ["planned", "valid", *args.variants]
+    if args.reference not in args.variants:
+        args.variants = [args.reference] + args.variants
+    agree = [f"{name} agree" for name in args.variants]
+    counts = ["planned", "valid", *args.variants, *agree, *(f"{name} s" for name in args.variants)]
 
     import warp as wp
 
@@ -94,25 +106,32 @@ def main():
     def write():
         save(args.out, "cpu", {"machine": info, "protocol": sim.protocol, "num": args.num, "seed": args.seed,
                                "collision": args.collision, "variants": {k: VARIANTS[k] for k in args.variants},
+                               "reference": args.reference,
                                "geometry": geometry, "rows": rows, "per_hand": per_hand(rows, counts)})
 
     write()
     for hand_name, hand, obj_name, obj in pairs(args.hands, objects):
         g = wg.plan(hand, obj, args.num, seed=args.seed, options=opt)
         row = {"hand": hand_name, "object": obj_name, "planned": len(g), "valid": int(g.valid.sum())}
+        verdicts = {}
         for name in args.variants:
             t = time.perf_counter()
             r = wg.validate(hand, obj, g, options=sim.replace(**VARIANTS[name]))
+            verdicts[name] = np.asarray(r.success, bool)
             row[f"{name} s"] = time.perf_counter() - t
             row[name] = int(r.success.sum())
             row[f"{name} failures"] = r.failure_counts()
             row[f"{name} start depth p50 mm"] = float(np.nanmedian(r.start_penetration_mm))
             row[f"{name} start depth max mm"] = float(np.nanmax(r.start_penetration_mm))
+        for name in args.variants:  # verdicts equal to the reference's (count)
+            row[f"{name} agree"] = int(np.sum(verdicts[name] == verdicts[args.reference]))
+        row["verdicts"] = {k: v.tolist() for k, v in verdicts.items()}
         rows.append(row)
         print(hand_name, obj_name, {k: row[k] for k in ["planned", "valid"] + args.variants}, flush=True)
         write()
     print(markdown(geometry, ["object", "variant", "parts", "outward p90 mm", "outward p99 mm", "outward max mm"]))
     print(markdown(per_hand(rows, counts), ["hand", "planned"] + args.variants))
+    print(markdown(per_hand(rows, ["planned"] + agree), ["hand", "planned"] + agree))
 
 
 if __name__ == "__main__":

@@ -85,7 +85,10 @@ class SimOptions(Options):
     decomposition: str = "vhacd"  # "vhacd" (vhacdx, 2-3 s per YCB object) or "coacd" (the coacd package, as BODex's
     # assets; 11-55 s per YCB object, cached on disk). measured (bench/collision_geometry.py): CoACD stands less
     # proud on some scans, not all, and the strict verdicts of planned grasps barely change (101 vs 96 of 192)
-    decomposition_max_parts: int = 16  # V-HACD maxConvexHulls. measured: 2-3 s per YCB object
+    decomposition_max_parts: int = 32  # V-HACD maxConvexHulls. measured on 4 non-convex YCB scans x 4 hands, 512
+    # planned grasps (bench/results/collision-geometry-reference-cpu-2026-12-17.json), verdicts equal to a fine
+    # reference's (128 parts, 400k voxels): 8 / 16 / 32 / 64 parts 90.4 / 91.6 / 93.4 / 93.8%, shake test 0.76 /
+    # 1.00 / 1.19 / 1.69x the time of 16 on the CPU; 1-2 s to decompose
     decomposition_resolution: int = 100000  # V-HACD voxel resolution. measured (400k default: 4x slower)
     coacd_threshold: float = 0.05  # CoACD concavity threshold (its default; BODex's assets)
     coacd_max_parts: int = 0  # CoACD max_convex_hull (parts merged down to this many); 0 = no limit
