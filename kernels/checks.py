@@ -2,6 +2,7 @@
 
 import warp as wp
 
+from .field import ObjectField, field_proves_outside
 from .geometry import object_closest
 from .hand_shapes import SHAPES_DEPTH, HandShapes, accumulate_hand_shapes
 from .matching import outside_box
@@ -22,6 +23,30 @@ def hand_into_object_depth_kernel(
     Points outside the object's bounding box [box_lo, box_hi] cannot be inside and skip the query."""
     b, i = wp.tid()
     if outside_box(points[b, i], box_lo, box_hi, 0.0):
+        return
+    hit = object_closest(mesh, sign_method, points[b, i], max_dist)
+    if hit.found != 0 and hit.distance < 0.0:
+        wp.atomic_max(depth_out, b, -hit.distance)
+
+
+@wp.kernel(enable_backward=False)
+def hand_into_object_depth_field_kernel(
+    mesh: wp.uint64,
+    sign_method: int,
+    max_dist: float,
+    box_lo: wp.vec3,
+    box_hi: wp.vec3,
+    field: ObjectField,
+    points: wp.array2d(dtype=wp.vec3),
+    # outputs
+    depth_out: wp.array(dtype=float),
+):
+    """hand_into_object_depth_kernel for a closed object with its field: a point the field proves outside
+    (field_proves_outside) skips the exact query, so the depths are the same."""
+    b, i = wp.tid()
+    if outside_box(points[b, i], box_lo, box_hi, 0.0):
+        return
+    if field_proves_outside(field, points[b, i]):
         return
     hit = object_closest(mesh, sign_method, points[b, i], max_dist)
     if hit.found != 0 and hit.distance < 0.0:
@@ -86,14 +111,20 @@ def links_in_contact_kernel(
 
 # ------------------------------------------------------------------------------------------------- launchers
 def penetration_depths(hand, obj, link_rot, link_pos, check_points, object_points, max_dist, hand_depth_out,
-                       object_depth_out, self_depth_out=None):
+                       object_depth_out, self_depth_out=None, field=None):
     """Deepest hand check sample inside obj, deepest object point [N] inside the hand's shapes and (when
-    self_depth_out is given) deepest self-penetration, each [B] in m; the outputs must be zeroed."""
+    self_depth_out is given) deepest self-penetration, each [B] in m; the outputs must be zeroed. field: an
+    ObjectField struct of obj, CLOSED objects only (it skips exact queries it proves unneeded; same depths)."""
     B = link_rot.shape[0]
     lo = wp.vec3(*obj.bbox_min.astype("float32"))
     hi = wp.vec3(*obj.bbox_max.astype("float32"))
-    wp.launch(hand_into_object_depth_kernel, dim=(B, check_points.shape[1]), device=hand.device,
-              inputs=[obj.mesh.id, obj.sign_method, max_dist, lo, hi, check_points], outputs=[hand_depth_out])
+    if field is not None:
+        wp.launch(hand_into_object_depth_field_kernel, dim=(B, check_points.shape[1]), device=hand.device,
+                  inputs=[obj.mesh.id, obj.sign_method, max_dist, lo, hi, field, check_points],
+                  outputs=[hand_depth_out])
+    else:
+        wp.launch(hand_into_object_depth_kernel, dim=(B, check_points.shape[1]), device=hand.device,
+                  inputs=[obj.mesh.id, obj.sign_method, max_dist, lo, hi, check_points], outputs=[hand_depth_out])
     wp.launch(object_into_hand_depth_kernel, dim=(B, object_points.shape[0]), device=hand.device,
               inputs=[object_points, link_rot, link_pos, hand.shapes], outputs=[object_depth_out])
     if self_depth_out is not None:

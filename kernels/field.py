@@ -76,6 +76,21 @@ def field_distance(field: ObjectField, x: wp.vec3) -> float:
 
 
 @wp.func
+def field_proves_outside(field: ObjectField, x: wp.vec3) -> bool:
+    """True when the field proves x outside a CLOSED object, so an exact inside test can be skipped: the trilinear
+    value is a weighted mean of the signed distance at 8 nodes, each within h sqrt(3) of x, and a closed surface's
+    signed distance is 1-Lipschitz, so a value above h sqrt(3) (h the spacing of the grid read; plus 10 um for
+    float32) means d(x) > 0. Nodes beyond the build's reach store a lower bound, which keeps the argument."""
+    if grid_inside(field.fine, field.fine_origin, field.fine_inv_h, x):
+        v = grid_sample(field.fine, field.fine_origin, field.fine_inv_h, x)
+        return v[0] > 1.7320508 / field.fine_inv_h + 1.0e-5
+    if grid_inside(field.coarse, field.coarse_origin, field.coarse_inv_h, x):
+        v = grid_sample(field.coarse, field.coarse_origin, field.coarse_inv_h, x)
+        return v[0] > 1.7320508 / field.coarse_inv_h + 1.0e-5
+    return False
+
+
+@wp.func
 def field_closest(field: ObjectField, x: wp.vec3, max_dist: float) -> SurfaceHit:
     """object_closest read from the field: found when |d| <= max_dist and the interpolated normal is not
     degenerate (it cancels only across a medial axis); closest point x - d n."""

@@ -163,3 +163,53 @@ def test_field_build_in_threads_gives_the_same_grid():
     assert one.built and two.built
     np.testing.assert_array_equal(one.fine.numpy(), two.fine.numpy())
     np.testing.assert_array_equal(one.coarse.numpy(), two.coarse.numpy())
+
+
+@wp.kernel
+def _field_proves_outside_kernel(field: field_kernels.ObjectField, points: wp.array(dtype=wp.vec3),
+                                 out: wp.array(dtype=int)):
+    i = wp.tid()
+    if field_kernels.field_proves_outside(field, points[i]):
+        out[i] = 1
+
+
+def test_field_keeps_the_check_depths_exact(tmp_path, monkeypatch):
+    """The final check's hand -> object depth skips a BVH query only where a closed object's field proves the
+    point outside (value > h sqrt(3)): every point it skips is outside by the BVH's signed distance, it skips most
+    points more than 2 h sqrt(3) off the surface, open meshes never use it, and a Barrett plan's penetration depths
+    on poses that overlap the can are equal bit for bit with the field and without."""
+    from warpgrasp.checks import measure, proof_field
+
+    monkeypatch.setenv("WARPGRASP_FIELD_CACHE", str(tmp_path))
+    can = _load("can")
+    assert can.watertight
+    opt = wg.PlanOptions()
+    field = object_field(can, spacing=opt.field_spacing, band=opt.field_band,
+                         coarse_spacing=opt.field_coarse_spacing, reach=opt.match_max_distance)
+    rng = np.random.default_rng(3)
+    pts, nrm = can.numpy_surface()
+    q = np.concatenate([pts + nrm * rng.uniform(-0.004, 0.03, size=(len(pts), 1)),
+                        rng.uniform(can.bbox_min - 0.05, can.bbox_max + 0.05, size=(2000, 3))])
+    out = wp.zeros(len(q), dtype=int, device="cpu")
+    wp.launch(_field_proves_outside_kernel, dim=len(q), device="cpu",
+              inputs=[field.struct, wp.array(q.astype(np.float32), dtype=wp.vec3, device="cpu")], outputs=[out])
+    skipped = out.numpy() > 0
+    d, _ = _bvh(can, q)
+    assert np.all(d[skipped] > 0)
+    h = field.fine_spacing
+    fine_hi = field.fine_origin + h * (np.array(field.fine.shape) - 1)
+    far = np.all((q > field.fine_origin) & (q < fine_hi), axis=1) & (d > 2 * np.sqrt(3) * h)
+    assert far.sum() > 200 and skipped[far].mean() > 0.9
+
+    mug = ycb_mesh("025_mug")  # an open scan: inside / outside by winding number, never proved by the field
+    if mug is not None:
+        opened = _load(mug)
+        assert not opened.watertight and proof_field(opened, opt) is None
+    assert proof_field(can, opt.replace(object_field=False)) is None
+
+    hand = wg.load_hand("barrett", device="cpu")
+    pose = np.tile(wg.plan(hand, can, 1, seed=0).pose, (24, 1))
+    pose[:, :3] += rng.normal(scale=0.015, size=(24, 3))
+    a, b = measure(hand, can, pose, opt), measure(hand, can, pose, opt.replace(object_field=False))
+    assert np.sum(a["penetration_mm"] > 0) >= 6
+    np.testing.assert_array_equal(a["penetration_mm"], b["penetration_mm"])

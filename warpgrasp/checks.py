@@ -16,11 +16,11 @@ from .kernels import checks as check_kernels
 from .kernels import wrench as wrench_kernels
 from .kinematics import check_pose, forward_kinematics, to_pose_array, transform_samples
 from .pregrasp import pregrasp_poses, squeeze_poses
-from .search import PLAN_TERMS, chunk_size, chunks, evaluate
+from .search import PLAN_TERMS, chunk_size, chunks, evaluate, search_field
 from .squeeze_force import squeeze_targets
 from .types import HandModel, ObjectModel
 
-__all__ = ["final_check", "measure", "is_valid", "opposition", "assemble_grasps", "empty_grasps", "wrench_score",
+__all__ = ["final_check", "measure", "proof_field", "is_valid", "opposition", "assemble_grasps", "empty_grasps", "wrench_score",
            "joint_chains", "drive_limits", "contact_wrench_resistance"]
 
 
@@ -34,6 +34,17 @@ def final_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options=Non
 
     check_same_device(hand, obj)
     return measure(hand, obj, check_pose(hand, pose), options or PlanOptions())
+
+
+def proof_field(obj: ObjectModel, opt):
+    """The ObjectField struct that lets the hand -> object depth skip exact queries (kernels.field
+    field_proves_outside), or None: only for a closed mesh (a watertight, normal-signed one; winding-number signs
+    can jump, so open meshes and clouds always query) with opt.object_field on (the planner's field, cached)."""
+    if not getattr(opt, "object_field", False) or obj.is_cloud or not obj.watertight:
+        return None
+    if obj.sign_method != ObjectModel.SIGN_NORMAL:
+        return None
+    return search_field(obj, opt).struct
 
 
 def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bool = True) -> dict:
@@ -61,6 +72,7 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
     finger_of = _finger_matrix(hand)
     com = np.asarray(obj.center_of_mass, dtype=np.float64)
     length = max(0.5 * obj.extent, 0.01)
+    field = proof_field(obj, opt) if depths else None
     for a, b in chunks(len(pose), chunk_size(hand, opt)):
         B = b - a
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
@@ -69,7 +81,7 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
         if depths:
             depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
             check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
-                                             float(2.0 * obj.extent), depth_h, depth_o, depth_s)
+                                             float(2.0 * obj.extent), depth_h, depth_o, depth_s, field=field)
         samples, normal_sum, point_sum = check_kernels.links_in_contact(hand, obj, opt.contact_distance, surf)
         residual = wp.zeros((B, 6), dtype=float, device=d)
         violation = wp.zeros((B, 6), dtype=float, device=d)
