@@ -40,7 +40,9 @@ def proof_field(obj: ObjectModel, opt):
     """The ObjectField struct that lets the hand -> object depth skip exact queries (kernels.field
     field_proves_outside), or None: only for a closed mesh (a watertight, normal-signed one; winding-number signs
     can jump, so open meshes and clouds always query) with opt.object_field on (the planner's field, cached)."""
-    if not getattr(opt, "object_field", False) or obj.is_cloud or not obj.watertight:
+    from .options import PlanOptions
+
+    if not isinstance(opt, PlanOptions) or not opt.object_field or obj.is_cloud or not obj.watertight:
         return None
     if obj.sign_method != ObjectModel.SIGN_NORMAL:
         return None
