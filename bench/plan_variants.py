@@ -34,6 +34,11 @@ def main():
     sim = SimOptions(threads=args.threads)
     options = {name: wg.PlanOptions().replace(**changes) for name, changes in variants.items()}  # checks names
     info, rows = machine("cpu"), []
+
+    def write(**more):
+        save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "protocol": sim.protocol,
+                               "variants": variants, "rows": rows, **more})
+
     for hand_name, hand, obj_name, obj in pairs(args.hands, args.objects):
         for name, opt in options.items():
             t = time.perf_counter()
@@ -48,8 +53,7 @@ def main():
                          "plan s": plan_s})
             print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in rows[-1].items() if k != "failures"},
                   flush=True)
-        save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "protocol": sim.protocol,
-                               "variants": variants, "rows": rows})
+        write()
     totals = []
     for hand_name in [*dict.fromkeys(r["hand"] for r in rows), None]:
         for name in variants:
@@ -61,8 +65,7 @@ def main():
                            "opposition": float(np.mean([r["opposition"] for r in sub])),
                            "held diversity rad": float(np.mean(div)) if div else None,
                            "plan s": sum(r["plan s"] for r in sub)})
-    save(args.out, "cpu", {"machine": info, "num": args.num, "seed": args.seed, "protocol": sim.protocol,
-                           "variants": variants, "rows": rows, "totals": totals})
+    write(totals=totals)
     print(markdown(totals, ["hand", "variant", "planned", "held", "valid", "opposition", "held diversity rad",
                             "plan s"]))
 

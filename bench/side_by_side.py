@@ -83,8 +83,9 @@ def main():
     same = bool(np.array_equal(poses["before"], poses["after"]))
     print(markdown(rows, ["code", "hand", "batch", "best_s", "median_s", "grasps_per_s", "valid_per_s", "valid"]))
     print("identical poses:", same)
-    print("saved", save(a.name or f"side_by_side-{os.path.splitext(os.path.basename(a.hand))[0]}", a.device, {"machine": machine(a.device), "rows": rows,
-                                                            "identical_poses": same, "rounds": a.rounds}))
+    name = a.name or f"side_by_side-{os.path.splitext(os.path.basename(a.hand))[0]}"
+    print("saved", save(name, a.device, {"machine": machine(a.device), "rows": rows, "identical_poses": same,
+                                         "rounds": a.rounds}))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,15 @@ from .hand_shapes import SHAPES_DEPTH, HandShapes, accumulate_hand_shapes
 from .matching import outside_box
 
 
+@wp.func
+def depth_in_object(mesh: wp.uint64, sign_method: int, x: wp.vec3, max_dist: float) -> float:
+    """Depth (m, >= 0) of x inside the object by an exact BVH query; 0 outside or beyond max_dist."""
+    hit = object_closest(mesh, sign_method, x, max_dist)
+    if hit.found != 0 and hit.distance < 0.0:
+        return -hit.distance
+    return 0.0
+
+
 @wp.kernel(enable_backward=False)
 def hand_into_object_depth_kernel(
     mesh: wp.uint64,
@@ -24,9 +33,7 @@ def hand_into_object_depth_kernel(
     b, i = wp.tid()
     if outside_box(points[b, i], box_lo, box_hi, 0.0):
         return
-    hit = object_closest(mesh, sign_method, points[b, i], max_dist)
-    if hit.found != 0 and hit.distance < 0.0:
-        wp.atomic_max(depth_out, b, -hit.distance)
+    wp.atomic_max(depth_out, b, depth_in_object(mesh, sign_method, points[b, i], max_dist))
 
 
 @wp.kernel(enable_backward=False)
@@ -48,9 +55,7 @@ def hand_into_object_depth_field_kernel(
         return
     if field_proves_outside(field, points[b, i]):
         return
-    hit = object_closest(mesh, sign_method, points[b, i], max_dist)
-    if hit.found != 0 and hit.distance < 0.0:
-        wp.atomic_max(depth_out, b, -hit.distance)
+    wp.atomic_max(depth_out, b, depth_in_object(mesh, sign_method, points[b, i], max_dist))
 
 
 @wp.kernel(enable_backward=False)

@@ -205,7 +205,7 @@ def test_field_keeps_the_check_depths_exact(tmp_path, monkeypatch):
     if mug is not None:
         opened = _load(mug)
         assert not opened.watertight and proof_field(opened, opt) is None
-    assert proof_field(can, opt.replace(object_field=False)) is None
+    assert proof_field(can, opt) is not None and proof_field(can, opt.replace(object_field=False)) is None
 
     hand = wg.load_hand("barrett", device="cpu")
     pose = np.tile(wg.plan(hand, can, 1, seed=0).pose, (24, 1))

@@ -20,8 +20,8 @@ from .search import PLAN_TERMS, chunk_size, chunks, evaluate, search_field
 from .squeeze_force import squeeze_targets
 from .types import HandModel, ObjectModel
 
-__all__ = ["final_check", "measure", "proof_field", "is_valid", "opposition", "assemble_grasps", "empty_grasps", "wrench_score",
-           "joint_chains", "drive_limits", "contact_wrench_resistance"]
+__all__ = ["final_check", "measure", "proof_field", "is_valid", "opposition", "assemble_grasps", "empty_grasps",
+           "wrench_score", "joint_chains", "drive_limits", "contact_wrench_resistance"]
 
 
 def final_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options=None) -> dict:

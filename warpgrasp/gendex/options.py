@@ -98,8 +98,9 @@ class FitOptions(Options):
             value = getattr(self, name)
             if value < 0 or value != int(value):
                 raise OptionsError(f"FitOptions.{name} must be a whole number >= 0, got {value}")
-        check_nonnegative(self, ["start_map_power", "start_map_jitter", "weight_contact", "weight_penetration", "weight_joint_limit", "weight_self_collision",
-                                 "penetration_margin", "max_penetration_mm", "min_contact_links"])
+        check_nonnegative(self, ["start_map_power", "start_map_jitter", "weight_contact", "weight_penetration",
+                                 "weight_joint_limit", "weight_self_collision", "penetration_margin",
+                                 "max_penetration_mm", "min_contact_links"])
         check_within(self, ["joint_margin_fraction", "joint_init_scale"])
         if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
             raise OptionsError("FitOptions: beta1, beta2 must be in (0, 1) and lr_decay in (0, 1]")
