@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 HANDS = ["parallel_jaw", "barrett", "schunk_svh", "allegro", "shadow", "robotiq3f", "ezgripper", "leap"]
 SPEC_KEYS = {"description", "palm_link", "approach_axis", "palm_offset", "open_pose", "closed_pose",
              "contact_links", "surface_samples_per_link", "collision_exceptions", "barrier"}
+OPTIONAL_SPEC_KEYS = {"seed_spread"}  # only where measurement chose a value for that hand
 FK_TOL = 1e-6  # m
 
 # yourdfpy 0.0.60 calls trimesh's deprecated Scene.dump while building the scene graph
@@ -45,7 +46,7 @@ def tip_positions(urdf, cfg, tips):
 def test_urdf_and_spec_agree(hand):
     urdf = load_urdf(hand)
     spec = load_spec(hand)
-    assert set(spec) == SPEC_KEYS
+    assert SPEC_KEYS <= set(spec) <= SPEC_KEYS | OPTIONAL_SPEC_KEYS
     assert (ROOT / "hands" / hand / spec["description"]).resolve() == ROOT / "hands" / hand / "hand.urdf"
 
     links = set(urdf.link_map)

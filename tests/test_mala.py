@@ -59,7 +59,9 @@ def test_energy_gradient_matches_finite_differences(models):
 
     hand, obj = models
     rng = np.random.default_rng(0)
-    x = collision_free_seeds(hand, obj, 2, rng, wg.PlanOptions())
+    # open-hand seeds (spread 0): Barrett's default spread seeds put one of these two where E re-matches (jumps
+    # by ~0.05) within +-2e-4 m, which no finite difference can follow
+    x = collision_free_seeds(hand, obj, 2, rng, wg.PlanOptions(seed_spread=0.0))
     f = Search(hand, search_object(obj), x, wg.PlanOptions()).energy_and_gradient
     e, g = f(x)
     assert e.shape == (len(x),) and g.shape == x.shape and np.all(np.isfinite(e))

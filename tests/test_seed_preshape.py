@@ -43,3 +43,32 @@ def test_preshape_spreads_joints_between_open_and_the_fraction_toward_closed(cub
 def test_preshape_outside_zero_one_is_refused():
     with pytest.raises(OptionsError, match="seed_preshape"):
         wg.PlanOptions(seed_preshape=1.5)
+
+
+def test_spread_draws_only_spread_joints_across_their_range(cube):
+    """seed_spread = 1: Barrett's two finger-spread joints start anywhere in their limits (uniform), every other
+    joint and the wrists stay as the open seeds; spread 0 keeps the stream."""
+    from warpgrasp.seeds import spread_joints
+
+    hand = wg.load_hand("barrett", device="cpu")
+    pts, nrm = cube.numpy_surface()
+    open_seeds = seed_poses(hand, pts, nrm, 256, np.random.default_rng(3))
+    np.testing.assert_array_equal(seed_poses(hand, pts, nrm, 256, np.random.default_rng(3), spread=0.0), open_seeds)
+    s = seed_poses(hand, pts, nrm, 256, np.random.default_rng(3), spread=1.0)
+    mask = spread_joints(hand)
+    assert [n for n, m in zip(hand.dof_names, mask) if m] == ["finger_1_prox_joint", "finger_2_prox_joint"]
+    np.testing.assert_array_equal(s[:, :9], open_seeds[:, :9])
+    np.testing.assert_array_equal(s[:, 9:][:, ~mask], open_seeds[:, 9:][:, ~mask])
+    q = s[:, 9:][:, mask]
+    lo, hi = hand.dof_lower[mask], hand.dof_upper[mask]
+    assert np.all(q >= lo) and np.all(q <= hi)
+    # uniform over [-pi, 0] / [0, pi]: mean at mid-range, std pi / sqrt(12) = 0.91 (256 draws: +-0.1 / +-0.05)
+    np.testing.assert_allclose(q.mean(axis=0), (lo + hi) / 2, atol=0.25)
+    np.testing.assert_allclose(q.std(axis=0), (hi - lo) / np.sqrt(12), atol=0.12)
+    half = seed_poses(hand, pts, nrm, 256, np.random.default_rng(3), spread=0.5)[:, 9:][:, mask]
+    assert np.all(np.abs(half - hand.open_q[mask]) <= 0.5 * (hi - lo) + 1e-12)
+
+
+def test_spread_outside_zero_one_is_refused():
+    with pytest.raises(OptionsError, match="seed_spread"):
+        wg.PlanOptions(seed_spread=-0.1)

@@ -18,6 +18,7 @@ __all__ = ["HandSpec", "read_spec", "infer_spec", "SPEC_KEYS"]
 SPEC_KEYS = {
     "description", "palm_link", "approach_axis", "palm_offset", "open_pose", "closed_pose", "contact_links",
     "surface_samples_per_link", "collision_samples_per_link", "check_samples_per_link", "collision_exceptions", "barrier", "name",
+    "seed_spread",
 }
 
 
@@ -38,6 +39,7 @@ class HandSpec:
     collision_exceptions: tuple = ()  # ((link_a, link_b), ...) pairs exempt from self-collision
     object_threshold: float = 0.005  # m, d_hat of the hand-object collision barrier
     self_threshold: float = 0.002  # m, d_hat of the finger self-collision barrier
+    seed_spread: float = 0.0  # the planner's default PlanOptions.seed_spread for this hand (seeds.spread_joints)
     name: str = ""
     inferred: tuple = field(default=())  # names of fields that were guessed, not read
 
@@ -112,13 +114,16 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
         if not 1 <= n <= 4096:
             raise HandSpecError(f"{source}: {key} must be between 1 and 4096; got {n}")
         counts[key] = n
+    spread = raw.get("seed_spread", HandSpec.seed_spread)
+    if isinstance(spread, bool) or not isinstance(spread, (int, float)) or not 0 <= spread <= 1:
+        raise HandSpecError(f"{source}: seed_spread must be a number within [0, 1]; got {spread!r}")
     return HandSpec(
         description=desc.path, palm_link=palm, approach_axis=tuple(axis.tolist()), palm_offset=offset,
         open_pose=poses["open_pose"], closed_pose=poses["closed_pose"], contact_links=contact,
         collision_exceptions=exceptions,
         object_threshold=float(barrier.get("object_threshold", HandSpec.object_threshold)),
         self_threshold=float(barrier.get("self_threshold", HandSpec.self_threshold)),
-        name=str(raw.get("name") or desc.name), inferred=tuple(inferred), **counts,
+        seed_spread=float(spread), name=str(raw.get("name") or desc.name), inferred=tuple(inferred), **counts,
     )
 
 

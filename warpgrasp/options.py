@@ -53,6 +53,9 @@ class PlanOptions(Options):
     seed_preshape: float = 0.0  # seeds' joints start a random fraction in [0, this) of the way from open to closed
     # (0: open hands, the paper's seeds). measured (bench/seed_preshape.py, 4 selection objects, held / diversity of
     # held grasps): 0 -> 132 / 0.17 rad, 0.3 -> 127 / 0.17, 0.6 -> 107 / 0.19 of 192; so off by default
+    seed_spread: float | None = None  # seeds' spread joints (seeds.spread_joints: abduction, finger spread, thumb
+    # rotation) start uniform over this share of their range on each side of open (1: the whole range; 0: open).
+    # None: the hand spec's seed_spread (Barrett 1, others 0; measured in bench/plan_variants.py, see README)
     # final check. The rule (warpgrasp.checks.is_valid, issue 16) follows the strict shake test
     # (warpgrasp.sim protocol "dexgraspbench" = DexGraspBench, DGB); LEGACY_CHECK gives back the rule before it.
     contact_distance: float = 0.001  # m: a link touches the object within this (issue 16: <= 1 mm; was 5 mm)
@@ -122,7 +125,7 @@ class PlanOptions(Options):
     field_coarse_spacing: float = 0.005  # m, coarse grid out to match_max_distance (far pull only)
 
     def __post_init__(self):
-        check_numbers(self, skip=("squeeze_mode",))  # cuda_graph is a bool: bools pass as numbers here
+        check_numbers(self, skip=("squeeze_mode", "seed_spread"))  # cuda_graph is a bool: bools pass as numbers here
         if self.squeeze_mode not in SQUEEZE_MODES:
             raise OptionsError(f"PlanOptions.squeeze_mode must be one of {SQUEEZE_MODES}, got {self.squeeze_mode!r}")
         check_positive(self, ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint",
@@ -134,6 +137,10 @@ class PlanOptions(Options):
         check_within(self, ["squeeze_refine_reach", "depenetrate_reach", "fc_nearest_fraction", "joint_margin_fraction",
                             "squeeze_fraction",
                             "pregrasp_open_fraction", "squeeze_friction_share", "seed_preshape"])
+        if self.seed_spread is not None:
+            if isinstance(self.seed_spread, bool) or not isinstance(self.seed_spread, (int, float)):
+                raise OptionsError(f"PlanOptions.seed_spread must be a number or None, got {self.seed_spread!r}")
+            check_within(self, ["seed_spread"])
         check_nonnegative(self, ["torsional_friction", "joint_slack", "prismatic_slack", "min_contact_fingers",
                                  "min_wrench_resistance", "max_approach_penetration_mm", "squeeze_refine_steps", "squeeze_refine_bisections",
                                  "squeeze_refine_penetration_mm", "depenetrate_steps",

@@ -33,4 +33,9 @@ contact_links: [base_link, finger_1_prox_link, finger_2_prox_link,
                 finger_1_dist_link, finger_2_dist_link, finger_3_dist_link]
 surface_samples_per_link: 48
 collision_exceptions: []
+# seeds draw the two finger-spread joints uniform over their whole range (PlanOptions.seed_spread = None takes this):
+# measured on 4 untuned YCB objects, 96 planned grasps, strict shake test (bench/plan_variants.py,
+# bench/results/plan-variants-spread-untuned-cpu-2026-12-17.json): diversity of held grasps 0.13 -> 0.31 rad,
+# held 79 -> 73 of 96; on the 4 selection objects 0.13 -> 0.28 rad, held 46 -> 47 of 64
+seed_spread: 1.0
 barrier: {object_threshold: 0.005, self_threshold: 0.002}
