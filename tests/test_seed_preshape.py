@@ -72,3 +72,52 @@ def test_spread_draws_only_spread_joints_across_their_range(cube):
 def test_spread_outside_zero_one_is_refused():
     with pytest.raises(OptionsError, match="seed_spread"):
         wg.PlanOptions(seed_spread=-0.1)
+
+
+def test_closing_axis_runs_across_the_palm_to_the_opposing_finger():
+    """Barrett: finger 3 opposes fingers 1 and 2 along the palm's y; the parallel jaw's two fingers along y too;
+    every hand's axis is a unit vector orthogonal to its approach axis."""
+    from warpgrasp.seeds import closing_axis
+
+    for name, want in (("barrett", [0, 1, 0]), ("parallel_jaw", [0, 1, 0])):
+        axis = closing_axis(wg.load_hand(name, device="cpu"))
+        assert abs(axis @ np.asarray(want, float)) > 0.99, (name, axis)
+    for name in ("allegro", "shadow", "leap", "robotiq3f", "ezgripper"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            hand = wg.load_hand(name, device="cpu")
+        axis = closing_axis(hand)
+        assert axis is not None and abs(np.linalg.norm(axis) - 1) < 1e-9
+        assert abs(axis @ np.asarray(hand.approach_axis)) < 1e-9
+
+
+def test_narrow_roll_puts_the_closing_axis_across_the_narrow_side():
+    """On a 6 x 16 x 21 cm box every seed's closing axis lies along the narrowest box edge orthogonal to its
+    approach (within the 10-degree tilt and the 10-degree roll noise); a sphere has no narrow side, so its seeds
+    keep their random rolls; narrow_roll 0 keeps the seeds bit for bit."""
+    import trimesh
+
+    from warpgrasp.rotations import r6_to_matrix
+    from warpgrasp.seeds import closing_axis, palm_in_root
+
+    hand = wg.load_hand("barrett", device="cpu")
+    box = wg.load_object(trimesh.creation.box([0.06, 0.16, 0.21]), device="cpu")
+    pts, nrm = box.numpy_surface()
+    before = seed_poses(hand, pts, nrm, 64, np.random.default_rng(0))
+    np.testing.assert_array_equal(seed_poses(hand, pts, nrm, 64, np.random.default_rng(0), narrow_roll=0.0), before)
+    s = seed_poses(hand, pts, nrm, 64, np.random.default_rng(0), narrow_roll=1.0)
+    R_pr, _ = palm_in_root(hand, hand.open_q)
+    R = r6_to_matrix(s[:, 3:9]) @ R_pr
+    approach = np.einsum("bij,j->bi", R, hand.approach_axis)
+    closing = np.einsum("bij,j->bi", R, closing_axis(hand))
+    dims = np.array([0.06, 0.16, 0.21])
+    face = np.argmax(np.abs(approach), axis=1)  # the box axis the seed approaches along
+    narrow = np.array([min((i for i in range(3) if i != f), key=lambda i: dims[i]) for f in face])
+    cos = np.abs(closing[np.arange(64), narrow])
+    assert np.mean(cos > np.cos(np.deg2rad(35))) > 0.9 and np.median(cos) > np.cos(np.deg2rad(15))
+    ball = wg.load_object("sphere", device="cpu")
+    bp, bn = ball.numpy_surface()
+    np.testing.assert_allclose(seed_poses(hand, bp, bn, 32, np.random.default_rng(0), narrow_roll=1.0)[:, :9],
+                               seed_poses(hand, bp, bn, 32, np.random.default_rng(0))[:, :9], atol=1e-12)

@@ -56,6 +56,8 @@ class PlanOptions(Options):
     seed_spread: float | None = None  # seeds' spread joints (seeds.spread_joints: abduction, finger spread, thumb
     # rotation) start uniform over this share of their range on each side of open (1: the whole range; 0: open).
     # None: the hand spec's seed_spread (Barrett 1, others 0; measured in bench/plan_variants.py, see README)
+    seed_narrow_roll: float = 0.0  # share of seeds whose roll puts the hand's closing axis (seeds.closing_axis)
+    # across the object's narrow side (seeds.narrow_axes) instead of a random roll (0: the paper's random rolls)
     # final check. The rule (warpgrasp.checks.is_valid, issue 16) follows the strict shake test
     # (warpgrasp.sim protocol "dexgraspbench" = DexGraspBench, DGB); LEGACY_CHECK gives back the rule before it.
     contact_distance: float = 0.001  # m: a link touches the object within this (issue 16: <= 1 mm; was 5 mm)
@@ -136,7 +138,7 @@ class PlanOptions(Options):
                               "squeeze_contact_distance", "squeeze_cone_edges"])
         check_within(self, ["squeeze_refine_reach", "depenetrate_reach", "fc_nearest_fraction", "joint_margin_fraction",
                             "squeeze_fraction",
-                            "pregrasp_open_fraction", "squeeze_friction_share", "seed_preshape"])
+                            "pregrasp_open_fraction", "squeeze_friction_share", "seed_preshape", "seed_narrow_roll"])
         if self.seed_spread is not None:
             if isinstance(self.seed_spread, bool) or not isinstance(self.seed_spread, (int, float)):
                 raise OptionsError(f"PlanOptions.seed_spread must be a number or None, got {self.seed_spread!r}")

@@ -128,7 +128,7 @@ def collision_free_seeds(hand, obj, count, rng, opt):
     farther out (offset x 1.25 per round), and dropped after seed_retries rounds."""
     pts, nrm = obj.numpy_surface()
     poses = seed_poses(hand, pts, nrm, count, rng, opt.seed_tilt_deg, preshape=opt.seed_preshape,
-                       spread=seed_spread_of(hand, opt))
+                       spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
     ok = np.zeros(count, dtype=bool)
     for round_ in range(opt.seed_retries + 1):
         todo = np.flatnonzero(~ok)
@@ -137,7 +137,7 @@ def collision_free_seeds(hand, obj, count, rng, opt):
         if round_ > 0:
             fresh = seed_poses(hand, pts, nrm, len(todo), rng, opt.seed_tilt_deg, 1.25 ** round_,
                                start=int(rng.integers(len(pts))), preshape=opt.seed_preshape,
-                               spread=seed_spread_of(hand, opt))
+                               spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
             poses[todo] = fresh
         chk = measure(hand, obj, poses[todo], opt.replace(contact_distance=1e-4))
         ok[todo] = (chk["penetration_mm"] <= 0.0)

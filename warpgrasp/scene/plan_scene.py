@@ -234,7 +234,7 @@ def _scene_seeds(hand, obj, scene, count, rng, opt):
         if ok_pts.sum() >= 1:
             pts, nrm = pts[ok_pts], nrm[ok_pts]
     poses = seed_poses(hand, pts, nrm, count, rng, opt.seed_tilt_deg, preshape=opt.seed_preshape,
-                       spread=seed_spread_of(hand, opt))
+                       spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
     ok = np.zeros(count, dtype=bool)
     for round_ in range(opt.seed_retries + 1):
         todo = np.flatnonzero(~ok)
@@ -243,7 +243,7 @@ def _scene_seeds(hand, obj, scene, count, rng, opt):
         if round_ > 0:
             poses[todo] = seed_poses(hand, pts, nrm, len(todo), rng, opt.seed_tilt_deg, 1.25 ** round_,
                                      start=int(rng.integers(len(pts))), preshape=opt.seed_preshape,
-                                     spread=seed_spread_of(hand, opt))
+                                     spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
         chk = scene_check(hand, obj, scene, poses[todo], opt.replace(contact_distance=1e-4))
         free = ((chk["penetration_mm"] <= 0) & (chk["obstacle_penetration_mm"] <= 0)
                 & (chk["table_penetration_mm"] <= 0))
