@@ -20,7 +20,7 @@ from .search import PLAN_TERMS, chunk_size, chunks, evaluate, search_field
 from .squeeze_force import squeeze_targets
 from .types import HandModel, ObjectModel
 
-__all__ = ["final_check", "measure", "proof_field", "is_valid", "opposition", "assemble_grasps", "empty_grasps",
+__all__ = ["final_check", "measure", "object_penetration_mm", "proof_field", "is_valid", "opposition", "assemble_grasps", "empty_grasps",
            "wrench_score", "joint_chains", "drive_limits", "contact_wrench_resistance"]
 
 
@@ -105,6 +105,22 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
     if not out["opposition"]:
         return {k: np.zeros(0, dtype=np.int64 if k in ints else np.float64) for k in out}
     return {k: np.concatenate(v).astype(np.int64 if k in ints else np.float64) for k, v in out.items()}
+
+
+def object_penetration_mm(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> np.ndarray:
+    """measure()'s penetration_mm [B] alone (deepest of hand-in-object and object-in-hand, mm), for callers that
+    read nothing else (seed filter, approach check): no self-penetration, contact or wrench launches."""
+    d = hand.device
+    field = proof_field(obj, opt)
+    out = []
+    for a, b in chunks(len(pose), chunk_size(hand, opt)):
+        link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
+        dense, _ = transform_samples(hand, link_rot, link_pos, "check")
+        depth_h, depth_o = (wp.zeros(b - a, dtype=float, device=d) for _ in range(2))
+        check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
+                                         float(2.0 * obj.extent), depth_h, depth_o, field=field)
+        out.append(1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()))
+    return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
 
 
 def wrench_score(residual: np.ndarray, violation: np.ndarray) -> np.ndarray:
@@ -248,8 +264,8 @@ def approach_check(hand: HandModel, obj: ObjectModel, pose: np.ndarray, pregrasp
     as the shake test drives them), at `points` fractions 0, 1/points, ... before the grasp."""
     t = np.arange(points) / points
     path = pregrasp[None] + t[:, None, None] * (pose - pregrasp)[None]  # r6 interpolates fine: rotations match
-    chk = measure(hand, obj, path.reshape(-1, pose.shape[1]), options.replace(wrench_sweeps=1))
-    return chk["penetration_mm"].reshape(points, len(pose)).max(axis=0)
+    pen = object_penetration_mm(hand, obj, path.reshape(-1, pose.shape[1]), options)
+    return pen.reshape(points, len(pose)).max(axis=0)
 
 
 def choose_pregrasps(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options):

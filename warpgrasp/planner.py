@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from ._version import __version__
-from .checks import assemble_grasps, final_check, is_valid, measure
+from .checks import assemble_grasps, final_check, is_valid, object_penetration_mm
 from .depenetrate import depenetrate
 from .devices import check_same_device, resolve_device
 from .errors import OptionsError
@@ -139,8 +139,7 @@ def collision_free_seeds(hand, obj, count, rng, opt):
                                start=int(rng.integers(len(pts))), preshape=opt.seed_preshape,
                                spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
             poses[todo] = fresh
-        chk = measure(hand, obj, poses[todo], opt.replace(contact_distance=1e-4))
-        ok[todo] = (chk["penetration_mm"] <= 0.0)
+        ok[todo] = object_penetration_mm(hand, obj, poses[todo], opt) <= 0.0
     return poses[ok]
 
 
