@@ -100,3 +100,14 @@ def test_svh_mjcf_runs_in_the_simulator():
         warnings.simplefilter("ignore")
         report = wg.validate(hand, cube, far, device="cpu")  # raised "inertia must satisfy A + B >= C" before
     assert report.failure[0] == "no contact"
+
+
+def test_inferred_pose_curls_the_distal_joints_when_closing(gym_shadow):
+    """The distal joints (J0) turn the fingertip links themselves, whose origins sit on the joint: scored by the
+    tips' geometry centres, closing curls them (+1.57) and the open pose keeps them near straight. Scored by the
+    link origins, the tie picked the lower limit and the open hand held its fingertips 90% curled."""
+    names = list(gym_shadow.dof_names)
+    for finger in ("FF", "MF", "RF", "LF"):
+        i = names.index(f"robot0:{finger}J0")
+        assert gym_shadow.closed_q[i] == pytest.approx(gym_shadow.dof_upper[i])
+        assert gym_shadow.open_q[i] < 0.2 * gym_shadow.dof_upper[i]

@@ -132,7 +132,8 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
 
     palm: lowest common ancestor of the fingertips (leaf links with a moving joint on their chain); approach:
     from the palm's geometry centre to the fingertip centroid at mid-range; closed: for each joint the limit
-    that brings its fingertips nearest that centroid, open: the other limit (pulled 10% into the range);
+    that brings the fingertips' geometry centres nearest a point in front of the palm, open: the other limit
+    (pulled 10% into the range);
     contact links: every link with geometry below the palm, plus the palm.
     """
     from .hand_geometry import link_fk_numpy, shape_centres
@@ -176,7 +177,9 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
             q = mid.copy()
             q[i] = v
             Rv, tv = link_fk_numpy(desc, dof_names, q)
-            scores.append(np.mean([np.linalg.norm(tv[k] - target) for k in tips]))
+            # a tip's geometry centre, not its origin: a joint into a tip link does not move that link's origin
+            cv = shape_centres(desc, Rv, tv)
+            scores.append(np.mean([np.linalg.norm(cv.get(k, tv[k]) - target) for k in tips]))
         c = lo[i] if scores[0] <= scores[1] else hi[i]
         o = hi[i] if c == lo[i] else lo[i]
         closed[jn] = float(c)
