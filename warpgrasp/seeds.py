@@ -14,6 +14,9 @@ __all__ = ["seed_poses", "palm_in_root", "spread_joints", "seed_spread_of", "clo
 # a joint counts as a spread joint (abduction, Barrett's finger spread, thumb rotation) when closing the hand moves
 # it by at most this share of its range: the search's closing barely changes it, so only the seed can vary it
 SPREAD_CLOSING_SHARE = 0.3
+# a narrow side needs its in-plane spread (std) below this share of the wide one; rounder outlines keep random rolls
+NARROW_RATIO = 0.8
+NARROW_ROLL_NOISE_DEG = 10.0  # std of the roll noise about the aligned roll
 
 
 def palm_in_root(hand, q: np.ndarray):
@@ -29,26 +32,23 @@ def spread_joints(hand) -> np.ndarray:
     return np.abs(hand.closed_q - hand.open_q) <= SPREAD_CLOSING_SHARE * span
 
 
-# a narrow side needs its in-plane spread (std) below this share of the wide one; rounder outlines keep random rolls
-NARROW_RATIO = 0.8
-NARROW_ROLL_NOISE_DEG = 10.0  # std of the roll noise about the aligned roll
-
-
 def closing_axis(hand):
     """Unit vector [3] in the palm frame along which the hand closes across an object, or None.
 
     Halfway between the open and the closed pose (where fingers hold a mid-sized object; closed, the tips meet),
     the opposing finger is the one whose tip (the mean surface sample of its most distal sampled link) lies
     farthest from the centroid of the other fingers' tips; the axis runs from that tip to the centroid, with its
-    component along the approach axis removed. None for fewer than two fingers or an axis
-    shorter than 1 mm (nothing opposes across the palm)."""
+    component along the approach axis removed. None for fewer than two fingers or an axis shorter than 1 mm
+    (nothing opposes across the palm)."""
     link, local, _ = hand.numpy_samples("surface")
     R, t = link_fk_numpy(hand.description, hand.dof_names, 0.5 * (hand.open_q + hand.closed_q))
     Rp, tp = R[hand.palm_link], t[hand.palm_link]
     pts = np.einsum("pji,pj->pi", Rp[None], np.einsum("pij,pj->pi", R[link], local) + t[link] - tp)
-    depth = np.zeros(hand.link_count, dtype=int)
-    for i in range(hand.link_count):  # parents come before children
-        depth[i] = 0 if hand.link_parent[i] < 0 else depth[hand.link_parent[i]] + 1
+    depth = np.zeros(hand.link_count, dtype=int)  # links between each link and the root
+    for i in range(hand.link_count):
+        j = hand.link_parent[i]
+        while j >= 0:
+            depth[i], j = depth[i] + 1, hand.link_parent[j]
     finger = np.asarray(hand.link_finger)[link]
     tips = []
     for f in range(hand.finger_count):
