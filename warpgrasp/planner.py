@@ -24,7 +24,7 @@ from .object_model import SEARCH_MESH_FACES, search_object
 from .options import PlanOptions
 from .pregrasp import pregrasp_poses, squeeze_poses
 from .search import PLAN_TERMS, adam_groups, chunk_size, chunks, descend, evaluate_energy, memory_per_pose, search_field
-from .seeds import seed_poses, seed_spread_of
+from .seeds import seed_options, seed_poses
 from .squeeze import squeeze_refine
 from .types import HandModel, ObjectModel
 
@@ -127,17 +127,15 @@ def collision_free_seeds(hand, obj, count, rng, opt):
     """Seeds whose open hand does not penetrate the object: the coarse prefilter; colliding seeds are re-drawn
     farther out (offset x 1.25 per round), and dropped after seed_retries rounds."""
     pts, nrm = obj.numpy_surface()
-    poses = seed_poses(hand, pts, nrm, count, rng, opt.seed_tilt_deg, preshape=opt.seed_preshape,
-                       spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
+    poses = seed_poses(hand, pts, nrm, count, rng, **seed_options(hand, opt))
     ok = np.zeros(count, dtype=bool)
     for round_ in range(opt.seed_retries + 1):
         todo = np.flatnonzero(~ok)
         if len(todo) == 0:
             break
         if round_ > 0:
-            fresh = seed_poses(hand, pts, nrm, len(todo), rng, opt.seed_tilt_deg, 1.25 ** round_,
-                               start=int(rng.integers(len(pts))), preshape=opt.seed_preshape,
-                               spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
+            fresh = seed_poses(hand, pts, nrm, len(todo), rng, offset_scale=1.25 ** round_,
+                               start=int(rng.integers(len(pts))), **seed_options(hand, opt))
             poses[todo] = fresh
         ok[todo] = object_penetration_mm(hand, obj, poses[todo], opt) <= 0.0
     return poses[ok]

@@ -9,7 +9,7 @@ from .hand_geometry import link_fk_numpy
 from .rotations import axis_angle_to_matrix, matrix_to_r6, rotation_between
 from .sampling import farthest_point_sampling
 
-__all__ = ["seed_poses", "palm_in_root", "spread_joints", "seed_spread_of", "closing_axis", "narrow_axes"]
+__all__ = ["seed_poses", "palm_in_root", "spread_joints", "seed_options", "closing_axis", "narrow_axes"]
 
 # a joint counts as a spread joint (abduction, Barrett's finger spread, thumb rotation) when closing the hand moves
 # it by at most this share of its range: the search's closing barely changes it, so only the seed can vary it
@@ -85,9 +85,12 @@ def narrow_axes(points: np.ndarray, approach: np.ndarray):
     return minor, np.sqrt(minor_var) < NARROW_RATIO * np.sqrt(np.maximum(major_var, 1e-18))
 
 
-def seed_spread_of(hand, opt) -> float:
-    """PlanOptions.seed_spread, or the hand spec's seed_spread where the option is None."""
-    return float(hand.spec.seed_spread if opt.seed_spread is None else opt.seed_spread)
+def seed_options(hand, opt) -> dict:
+    """seed_poses' keyword arguments from PlanOptions: tilt, pre-shape, spread (the hand spec's seed_spread where
+    PlanOptions.seed_spread is None) and narrow roll."""
+    spread = hand.spec.seed_spread if opt.seed_spread is None else opt.seed_spread
+    return dict(tilt_deg=opt.seed_tilt_deg, preshape=opt.seed_preshape, spread=float(spread),
+                narrow_roll=opt.seed_narrow_roll)
 
 
 def seed_poses(hand, points: np.ndarray, normals: np.ndarray, count: int, rng: np.random.Generator,
@@ -125,9 +128,9 @@ def seed_poses(hand, points: np.ndarray, normals: np.ndarray, count: int, rng: n
     if preshape > 0:
         q = q + preshape * rng.uniform(0, 1, size=(count, hand.dof)) * (hand.closed_q - hand.open_q)
     if spread > 0:
-        lo = hand.open_q - spread * (hand.open_q - hand.dof_lower)
-        hi = hand.open_q + spread * (hand.dof_upper - hand.open_q)
-        q = np.where(spread_joints(hand), rng.uniform(lo, hi, size=(count, hand.dof)), q)
+        spread_lo = hand.open_q - spread * (hand.open_q - hand.dof_lower)
+        spread_hi = hand.open_q + spread * (hand.dof_upper - hand.open_q)
+        q = np.where(spread_joints(hand), rng.uniform(spread_lo, spread_hi, size=(count, hand.dof)), q)
     if narrow_roll > 0:
         roll = _narrow_rolls(hand, points, approach_world, R_align, roll, narrow_roll, rng)
     R_palm = axis_angle_to_matrix(approach_world, roll) @ R_align

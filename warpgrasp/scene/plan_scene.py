@@ -41,7 +41,7 @@ from ..planner import plan_metadata
 from ..pregrasp import pregrasp_poses
 from ..squeeze_force import squeeze_targets
 from ..search import PLAN_TERMS, SCENE_TERMS, chunk_size, chunks, descend, evaluate
-from ..seeds import seed_poses, seed_spread_of
+from ..seeds import seed_options, seed_poses
 from ..types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["plan_in_scene", "scene_check", "fit_table_plane", "SceneObstacles", "build_obstacles", "SCENE_TERMS"]
@@ -233,17 +233,15 @@ def _scene_seeds(hand, obj, scene, count, rng, opt):
         ok_pts = (nrm @ up > -0.3) & (pts @ up + scene.plane[3] > 0)
         if ok_pts.sum() >= 1:
             pts, nrm = pts[ok_pts], nrm[ok_pts]
-    poses = seed_poses(hand, pts, nrm, count, rng, opt.seed_tilt_deg, preshape=opt.seed_preshape,
-                       spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
+    poses = seed_poses(hand, pts, nrm, count, rng, **seed_options(hand, opt))
     ok = np.zeros(count, dtype=bool)
     for round_ in range(opt.seed_retries + 1):
         todo = np.flatnonzero(~ok)
         if len(todo) == 0:
             break
         if round_ > 0:
-            poses[todo] = seed_poses(hand, pts, nrm, len(todo), rng, opt.seed_tilt_deg, 1.25 ** round_,
-                                     start=int(rng.integers(len(pts))), preshape=opt.seed_preshape,
-                                     spread=seed_spread_of(hand, opt), narrow_roll=opt.seed_narrow_roll)
+            poses[todo] = seed_poses(hand, pts, nrm, len(todo), rng, offset_scale=1.25 ** round_,
+                                     start=int(rng.integers(len(pts))), **seed_options(hand, opt))
         chk = scene_check(hand, obj, scene, poses[todo], opt.replace(contact_distance=1e-4))
         free = ((chk["penetration_mm"] <= 0) & (chk["obstacle_penetration_mm"] <= 0)
                 & (chk["table_penetration_mm"] <= 0))
