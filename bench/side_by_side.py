@@ -4,6 +4,9 @@ seed in a fresh process of each checkout, alternating, so both see the same mach
     git worktree add /tmp/before <commit>
     python bench/side_by_side.py --before /tmp/before --hand barrett --object 005_tomato_soup_can --batch 64
 
+--call plan_held times warpgrasp.held.plan_held instead (valid = held in the strict shake test; after one small
+plan_held that compiles and builds the object's field and collision parts).
+
 Reports per checkout the best and median seconds of `--rounds` plans (after one warm-up plan in the same
 process), grasps/s, valid grasps/s, and whether both produced identical poses; writes
 bench/results/side_by_side-<hand>-<device>-<date>.json.
@@ -27,16 +30,25 @@ import json, sys, time, warnings
 import numpy as np
 warnings.simplefilter("ignore")
 import warpgrasp as wg
-device, hand_name, obj_path, batch, seed, out = sys.argv[1:7]
+device, hand_name, obj_path, batch, seed, out, call = sys.argv[1:8]
 hand = wg.load_hand(hand_name, device=device)
 obj = wg.load_object(obj_path, device=device)
 opt = wg.PlanOptions()
-wg.plan(hand, obj, 4, seed=int(seed), options=opt.replace(outer_steps=1, inner_steps=2))  # compile / load
-t = time.perf_counter()
-g = wg.plan(hand, obj, int(batch), seed=int(seed), options=opt)
+if call == "plan_held":
+    from warpgrasp.held import plan_held
+    plan_held(hand, obj, 8, seed=int(seed) + 1)  # compile, object field and collision parts
+    t = time.perf_counter()
+    g = plan_held(hand, obj, int(batch), seed=int(seed))
+    shake = g.metadata["validation"]["seconds"]
+else:
+    wg.plan(hand, obj, 4, seed=int(seed), options=opt.replace(outer_steps=1, inner_steps=2))  # compile / load
+    t = time.perf_counter()
+    g = wg.plan(hand, obj, int(batch), seed=int(seed), options=opt)
+    shake = 0.0
 dt = time.perf_counter() - t
 np.save(out, g.pose)
-print(json.dumps({"seconds": dt, "valid": int(g.valid.sum()), "planned": len(g.pose), "file": wg.__file__}))
+print(json.dumps({"seconds": dt, "shake_s": shake, "valid": int(g.valid.sum()), "planned": len(g.pose),
+                  "file": wg.__file__}))
 """
 
 
@@ -45,7 +57,7 @@ def run_once(checkout, args, out):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.abspath(checkout)] + [
         p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and os.path.abspath(p) != NOW]))
     res = subprocess.run([sys.executable, "-c", CHILD, args.device, args.hand, object_path(args.object),
-                          str(args.batch), str(args.seed), out], cwd=checkout, env=env, capture_output=True,
+                          str(args.batch), str(args.seed), out, args.call], cwd=checkout, env=env, capture_output=True,
                          text=True, check=True)
     row = json.loads(res.stdout.strip().splitlines()[-1])
     if not row["file"].startswith(os.path.abspath(checkout)):
@@ -63,6 +75,8 @@ def main():
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--call", choices=["plan", "plan_held"], default="plan",
+                   help="plan (the geometric rule's valid) or plan_held (valid = held in the strict shake test)")
     p.add_argument("--name", default=None, help="result file name (default side_by_side-<hand file stem>)")
     a = p.parse_args()
     runs = {"before": [], "after": []}
@@ -79,7 +93,8 @@ def main():
         rows.append({"code": label, "checkout": os.path.abspath(getattr(a, label)), "hand": a.hand,
                      "object": a.object, "batch": a.batch, "best_s": float(s.min()), "median_s": float(np.median(s)),
                      "grasps_per_s": a.batch / float(np.median(s)), "valid_per_s": rs[0]["valid"] / float(np.median(s)),
-                     "valid": rs[0]["valid"], "seconds_all": s.tolist()})
+                     "valid": rs[0]["valid"], "seconds_all": s.tolist(), "call": a.call,
+                     "shake_s_all": [x.get("shake_s", 0.0) for x in rs]})
     same = bool(np.array_equal(poses["before"], poses["after"]))
     print(markdown(rows, ["code", "hand", "batch", "best_s", "median_s", "grasps_per_s", "valid_per_s", "valid"]))
     print("identical poses:", same)

@@ -35,6 +35,22 @@ def barrier(d: float, d_hat: float) -> float:
     return b0 + b1 * e + 0.5 * b2 * e * e
 
 
+@wp.func
+def barrier_slope(d: float, d_hat: float) -> float:
+    """db/dd of barrier(d, d_hat), piece by piece (for kernels that write their gradient themselves)."""
+    if d >= d_hat:
+        return 0.0
+    d0 = BARRIER_KNEE * d_hat
+    if d > d0:
+        r = d - d_hat
+        return -2.0 * r * wp.log(d / d_hat) - r * r / d
+    lk = wp.log(BARRIER_KNEE)
+    r0 = d0 - d_hat
+    b1 = -2.0 * r0 * lk - r0 * r0 / d0
+    b2 = -2.0 * lk - 4.0 * r0 / d0 + r0 * r0 / (d0 * d0)
+    return b1 + b2 * (d - d0)
+
+
 @wp.kernel
 def barrier_kernel(
     d: wp.array(dtype=float),

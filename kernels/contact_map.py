@@ -21,7 +21,7 @@ finite when a hand point sits exactly on o (d = 0); C(d = 0) = 0.999 instead of 
 import numpy as np
 import warp as wp
 
-from .hand_shapes import SHAPES_LINEAR, HandShapes, accumulate_hand_shapes
+from .hand_shapes import SHAPES_LINEAR, HandShapes, accumulate_hand_shapes, in_box
 
 CONTACT_DIST_EPS = wp.constant(1.0e-16)  # m^2, inside |h - o|: d >= 1e-8 m
 CONTACT_SQRT_EPS = wp.constant(1.0e-12)  # m, inside sqrt(D)
@@ -267,33 +267,6 @@ def hand_object_penetration_kernel(
             wp.atomic_add(energy_out, b, weight * (margin - d))
 
 
-@wp.kernel(enable_backward=False)
-def hand_box_kernel(
-    link_rot: wp.array2d(dtype=wp.mat33),
-    link_pos: wp.array2d(dtype=wp.vec3),
-    shapes: HandShapes,
-    margin: float,
-    # outputs
-    box_lo_out: wp.array(dtype=wp.vec3),
-    box_hi_out: wp.array(dtype=wp.vec3),
-):
-    """Axis-aligned box (m, object frame) around the bounding spheres of every link of posed hand b, grown by margin
-    (+ GROUP_RADIUS_SLACK): no shape reaches a point outside it within margin. Launch dim B; link_rot, link_pos
-    [B, L]; box_lo_out, box_hi_out [B]. Off the tape (a cull)."""
-    b = wp.tid()
-    lo = wp.vec3(1.0e30)
-    hi = wp.vec3(-1.0e30)
-    for link in range(shapes.link_bound_radius.shape[0]):
-        r = shapes.link_bound_radius[link]
-        if r >= 0.0:
-            c = link_pos[b, link] + link_rot[b, link] * shapes.link_bound_centre[link]
-            e = r + margin + GROUP_RADIUS_SLACK
-            lo = wp.min(lo, c - wp.vec3(e))
-            hi = wp.max(hi, c + wp.vec3(e))
-    box_lo_out[b] = lo
-    box_hi_out[b] = hi
-
-
 @wp.kernel
 def object_hand_penetration_kernel(
     link_rot: wp.array2d(dtype=wp.mat33),
@@ -313,9 +286,7 @@ def object_hand_penetration_kernel(
     add nothing). Catches edges and corners between hand samples."""
     b, i = wp.tid()
     x = object_points[i]
-    lo = hand_lo[b]
-    hi = hand_hi[b]
-    if x[0] >= lo[0] and x[1] >= lo[1] and x[2] >= lo[2] and x[0] <= hi[0] and x[1] <= hi[1] and x[2] <= hi[2]:
+    if in_box(x, hand_lo[b], hand_hi[b]):
         accumulate_hand_shapes(x, b, link_rot, link_pos, shapes, -1, SHAPES_LINEAR, margin, weight, energy_out)
 
 

@@ -13,7 +13,7 @@ unmatched point, which is skipped.
 import warp as wp
 
 from .barriers import barrier
-from .hand_shapes import SHAPES_BARRIER, HandShapes, accumulate_hand_shapes
+from .hand_shapes import SHAPES_BARRIER, HandShapes, accumulate_hand_shapes, barrier_with_gradient, in_box, link_spheres_kernel
 from .kinematics import POSE_JOINT_START
 
 # Inside the force-closure sqrt so its gradient stays finite when the residual wrench is 0.
@@ -122,6 +122,8 @@ def object_hand_barrier_kernel(
     link_pos: wp.array2d(dtype=wp.vec3),
     object_points: wp.array(dtype=wp.vec3),
     shapes: HandShapes,
+    hand_lo: wp.array(dtype=wp.vec3),
+    hand_hi: wp.array(dtype=wp.vec3),
     d_hat: float,
     weight: float,
     # outputs
@@ -130,12 +132,14 @@ def object_hand_barrier_kernel(
     """Object -> hand penetration: weight * sum_{o, s} b(sdf_s(o); d_hat) over object samples and hand shapes.
 
     Launch dim (B, N); link_rot, link_pos [B, L] (from forward_kinematics, on the tape); object_points [N];
-    shapes: HandModel.shapes (whole links are culled by their bounding spheres first). Catches object features
-    (edges, corners) poking between hand samples.
+    shapes: HandModel.shapes (whole links are culled by their bounding spheres first); hand_lo, hand_hi [B]: the
+    posed hands' boxes (hand_shapes.hand_box_kernel with margin d_hat; points outside add nothing and skip the
+    loop over the links). Catches object features (edges, corners) poking between hand samples.
     """
     b, i = wp.tid()
-    accumulate_hand_shapes(object_points[i], b, link_rot, link_pos, shapes, -1, SHAPES_BARRIER, d_hat, weight,
-                           energy_out)
+    x = object_points[i]
+    if in_box(x, hand_lo[b], hand_hi[b]):
+        accumulate_hand_shapes(x, b, link_rot, link_pos, shapes, -1, SHAPES_BARRIER, d_hat, weight, energy_out)
 
 
 @wp.kernel
@@ -159,6 +163,147 @@ def self_collision_barrier_kernel(
     b, i = wp.tid()
     accumulate_hand_shapes(points[b, i], b, link_rot, link_pos, shapes, point_link[i], SHAPES_BARRIER, d_hat, weight,
                            energy_out)
+
+
+# ----------------------------------------------------- the two shape barriers with their gradient in one pass
+# The taped kernels above differentiate the link-culled loop by replaying it in the backward pass (about twice the
+# forward's cost). These compute the same energy and write its gradient in the same pass; launch_* below records a
+# backward step that only scales that gradient by the energy's adjoint. Same energies; the gradient's terms are
+# summed in another order (float rounding).
+
+
+@wp.kernel(enable_backward=False)
+def object_hand_barrier_gradient_kernel(
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
+    object_points: wp.array(dtype=wp.vec3),
+    shapes: HandShapes,
+    hand_lo: wp.array(dtype=wp.vec3),
+    hand_hi: wp.array(dtype=wp.vec3),
+    d_hat: float,
+    weight: float,
+    # outputs
+    energy_out: wp.array(dtype=float),
+    d_rot_out: wp.array2d(dtype=wp.mat33),
+    d_pos_out: wp.array2d(dtype=wp.vec3),
+):
+    """object_hand_barrier_kernel's energy, plus dE/d link_rot, dE/d link_pos [B, L] added into d_rot_out,
+    d_pos_out (zero them first). Launch dim (B, N), off the tape."""
+    b, i = wp.tid()
+    x = object_points[i]
+    if in_box(x, hand_lo[b], hand_hi[b]):
+        barrier_with_gradient(x, b, link_rot, link_pos, link_spheres, shapes, -1, d_hat, weight, energy_out, d_rot_out, d_pos_out)
+
+
+@wp.kernel(enable_backward=False)
+def self_collision_barrier_gradient_kernel(
+    points: wp.array2d(dtype=wp.vec3),
+    point_link: wp.array(dtype=int),
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
+    shapes: HandShapes,
+    d_hat: float,
+    weight: float,
+    # outputs
+    energy_out: wp.array(dtype=float),
+    d_rot_out: wp.array2d(dtype=wp.mat33),
+    d_pos_out: wp.array2d(dtype=wp.vec3),
+    d_points_out: wp.array2d(dtype=wp.vec3),
+):
+    """self_collision_barrier_kernel's energy, plus its gradient: d_rot_out, d_pos_out [B, L] (added; zero them
+    first) and dE/d points [B, Q] (written). Launch dim (B, Q), off the tape."""
+    b, i = wp.tid()
+    d_points_out[b, i] = barrier_with_gradient(points[b, i], b, link_rot, link_pos, link_spheres, shapes, point_link[i], d_hat,
+                                               weight, energy_out, d_rot_out, d_pos_out)
+
+
+@wp.kernel(enable_backward=False)
+def scale_into_grad_kernel(
+    adj_energy: wp.array(dtype=float),
+    d_value: wp.array2d(dtype=wp.vec3),
+    # outputs
+    grad_out: wp.array2d(dtype=wp.vec3),
+):
+    """grad_out[b, j] += adj_energy[b] * d_value[b, j]: the chain rule of a gradient written in the forward pass."""
+    b, j = wp.tid()
+    grad_out[b, j] = grad_out[b, j] + adj_energy[b] * d_value[b, j]
+
+
+@wp.kernel(enable_backward=False)
+def scale_into_grad_mat_kernel(
+    adj_energy: wp.array(dtype=float),
+    d_value: wp.array2d(dtype=wp.mat33),
+    # outputs
+    grad_out: wp.array2d(dtype=wp.mat33),
+):
+    """scale_into_grad_kernel for mat33 arrays."""
+    b, j = wp.tid()
+    grad_out[b, j] = grad_out[b, j] + adj_energy[b] * d_value[b, j]
+
+
+def active_tape():
+    """The wp.Tape recording on this thread, or None."""
+    from warp._src import context
+
+    return context.runtime.tape
+
+
+def record_chain_rule(energy_out, pairs):
+    """On the active tape (if any), a backward step adding energy_out.grad[b] * d[b, j] into x.grad[b, j] for each
+    (x, d) of pairs (x: an input array on the tape, d: dE/dx written by a gradient kernel)."""
+    tape = active_tape()
+    if tape is None or energy_out.grad is None:
+        return
+    pairs = [(x, d) for x, d in pairs if x.requires_grad and x.grad is not None]
+
+    def backward():
+        for x, d in pairs:
+            kernel = scale_into_grad_mat_kernel if d.dtype == wp.mat33 else scale_into_grad_kernel
+            wp.launch(kernel, dim=d.shape, device=d.device, inputs=[energy_out.grad, d], outputs=[x.grad])
+
+    tape.record_func(backward, arrays=[x for x, _ in pairs])
+
+
+def launch_object_hand_barrier(link_rot, link_pos, object_points, shapes, hand_lo, hand_hi, d_hat, weight,
+                               energy_out, scratch):
+    """object_hand_barrier_kernel's energy into energy_out [B], its gradient through the active tape: computed
+    here in one pass, chained in the backward pass. scratch: barrier_scratch(B, L) (the caller's, reused, so a
+    step loop does not allocate)."""
+    d_rot, d_pos, spheres = scratch[:3]
+    _link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
+    wp.launch(object_hand_barrier_gradient_kernel, dim=(link_rot.shape[0], object_points.shape[0]),
+              device=link_rot.device,
+              inputs=[link_rot, link_pos, spheres, object_points, shapes, hand_lo, hand_hi, d_hat, weight],
+              outputs=[energy_out, d_rot, d_pos], record_tape=False)
+    record_chain_rule(energy_out, [(link_rot, d_rot), (link_pos, d_pos)])
+
+
+def launch_self_collision_barrier(points, point_link, link_rot, link_pos, shapes, d_hat, weight, energy_out, scratch):
+    """self_collision_barrier_kernel's energy into energy_out [B], its gradient as launch_object_hand_barrier's;
+    scratch: barrier_scratch(B, L, Q)."""
+    d_rot, d_pos, spheres, d_points = scratch
+    _link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
+    wp.launch(self_collision_barrier_gradient_kernel, dim=points.shape, device=points.device,
+              inputs=[points, point_link, link_rot, link_pos, spheres, shapes, d_hat, weight],
+              outputs=[energy_out, d_rot, d_pos, d_points], record_tape=False)
+    record_chain_rule(energy_out, [(link_rot, d_rot), (link_pos, d_pos), (points, d_points)])
+
+
+def barrier_scratch(B: int, L: int, Q: int = 0, device=None) -> tuple:
+    """Buffers of one launch_* call site: d_rot [B, L] mat33, d_pos [B, L] vec3, link spheres [B, L] vec4, and for
+    the self-collision barrier (Q > 0) d_points [B, Q] vec3."""
+    bufs = (wp.zeros((B, L), dtype=wp.mat33, device=device), wp.zeros((B, L), dtype=wp.vec3, device=device),
+            wp.zeros((B, L), dtype=wp.vec4, device=device))
+    return bufs + ((wp.zeros((B, Q), dtype=wp.vec3, device=device),) if Q else ())
+
+
+def _link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres):
+    d_rot.zero_()
+    d_pos.zero_()
+    wp.launch(link_spheres_kernel, dim=link_rot.shape, device=link_rot.device, inputs=[link_rot, link_pos, shapes],
+              outputs=[spheres], record_tape=False)
 
 
 # ------------------------------------------------------------------------------------------------ joint limits

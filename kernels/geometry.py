@@ -96,6 +96,61 @@ def cylinder_sdf(p: wp.vec3, r: float, h: float) -> float:
 
 
 @wp.func
+def side(x: float) -> float:
+    """-1 for x < 0, else +1."""
+    return wp.where(x < 0.0, -1.0, 1.0)
+
+
+@wp.func
+def primitive_sdf_normal(kind: int, size: wp.vec3, p: wp.vec3) -> wp.vec4:
+    """(signed distance, its gradient) of p (shape frame) to a box, sphere, capsule or cylinder: the analytic
+    gradients of box_sdf, capsule_sdf, cylinder_sdf and the sphere's |p| - r (zero where a distance vanishes)."""
+    if kind == SHAPE_BOX:
+        q = wp.vec3(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
+        m = wp.vec3(wp.max(q[0], 0.0), wp.max(q[1], 0.0), wp.max(q[2], 0.0))
+        outside = wp.length(m)
+        inside = wp.min(wp.max(q[0], wp.max(q[1], q[2])), 0.0)
+        n = wp.vec3(0.0)
+        if outside > 0.0:
+            n = wp.cw_mul(wp.vec3(side(p[0]), side(p[1]), side(p[2])), m) / outside
+        elif q[0] >= q[1] and q[0] >= q[2]:
+            n = wp.vec3(side(p[0]), 0.0, 0.0)
+        elif q[1] >= q[2]:
+            n = wp.vec3(0.0, side(p[1]), 0.0)
+        else:
+            n = wp.vec3(0.0, 0.0, side(p[2]))
+        return wp.vec4(outside + inside, n[0], n[1], n[2])
+    v = p
+    if kind == SHAPE_CAPSULE:
+        v = p - wp.vec3(0.0, 0.0, wp.clamp(p[2], -size[1], size[1]))
+    if kind == SHAPE_SPHERE or kind == SHAPE_CAPSULE:
+        lv = wp.length(v)
+        n = wp.vec3(0.0)
+        if lv > 0.0:
+            n = v / lv
+        return wp.vec4(lv - size[0], n[0], n[1], n[2])
+    # cylinder
+    rho = wp.sqrt(p[0] * p[0] + p[1] * p[1])
+    u = wp.vec3(0.0)
+    if rho > 0.0:
+        u = wp.vec3(p[0] / rho, p[1] / rho, 0.0)
+    axis = wp.vec3(0.0, 0.0, side(p[2]))
+    dx = rho - size[0]
+    dz = wp.abs(p[2]) - size[1]
+    a = wp.max(dx, 0.0)
+    c = wp.max(dz, 0.0)
+    outside = wp.sqrt(a * a + c * c)
+    n = wp.vec3(0.0)
+    if outside > 0.0:
+        n = (a / outside) * u + (c / outside) * axis
+    elif dx > dz:
+        n = u
+    else:
+        n = axis
+    return wp.vec4(wp.min(wp.max(dx, dz), 0.0) + outside, n[0], n[1], n[2])
+
+
+@wp.func
 def shape_sdf(kind: int, size: wp.vec3, mesh: wp.uint64, p: wp.vec3, max_dist: float) -> float:
     """Signed distance of p (shape frame) to one hand collision shape; meshes beyond max_dist give max_dist."""
     if kind == SHAPE_BOX:

@@ -7,12 +7,16 @@ sphere is, and only then evaluates a signed distance. Three kernels families rea
     SHAPES_BARRIER  weight * barrier(sdf, reach)        summed (collision barriers: differentiable)
     SHAPES_DEPTH    max(-sdf, 0)                        maxed  (final-check penetration depths)
     SHAPES_LINEAR   weight * relu(reach - sdf)          summed (GenDexGrasp's linear penetration energy)
+
+barrier_with_gradient is the SHAPES_BARRIER loop that also writes its gradient (analytic SDF gradients,
+hand_shape_distance_normal), so the search's barriers skip the taped loop's replay in the backward pass
+(kernels.energies.launch_object_hand_barrier / launch_self_collision_barrier).
 """
 
 import warp as wp
 
-from .barriers import barrier
-from .geometry import SHAPE_MESH, shape_sdf
+from .barriers import barrier, barrier_slope
+from .geometry import SHAPE_MESH, primitive_sdf_normal, shape_sdf
 
 SHAPES_BARRIER = wp.constant(0)
 SHAPES_DEPTH = wp.constant(1)
@@ -119,6 +123,30 @@ def hand_shape_distance(shapes: HandShapes, s: int, p: wp.vec3, max_dist: float,
             return max_dist
         return c[3] * wp.length(p - wp.vec3(c[0], c[1], c[2]))
     return shape_sdf(kind, shapes.shape_size[s], mesh, p, max_dist)
+
+
+@wp.func
+def hand_shape_distance_normal(shapes: HandShapes, s: int, p: wp.vec3, max_dist: float) -> wp.vec4:
+    """(signed distance, its gradient) of p (shape frame) to hand shape s, as hand_shape_distance(..., use_grid=True)
+    gives the distance; a mesh's gradient is side (p - c) / |p - c| with its closest point c held constant, the
+    gradient the taped barrier gets from the zero adjoints of mesh_closest_point and grid_closest_point."""
+    if shapes.shape_type[s] != SHAPE_MESH:
+        return primitive_sdf_normal(shapes.shape_type[s], shapes.shape_size[s], p)
+    c = wp.vec4(0.0)
+    start = shapes.shape_grid_start[s]
+    if start >= 0:
+        c = grid_closest_point(shapes.grid_values, start, shapes.shape_grid_dims[s], shapes.shape_grid_origin[s],
+                               shapes.shape_grid_inv_h[s], p)
+    if c[3] == 0.0:
+        c = mesh_closest_point(shapes.shape_mesh[s], p, max_dist)
+    if c[3] == 0.0:
+        return wp.vec4(max_dist, 0.0, 0.0, 0.0)
+    v = p - wp.vec3(c[0], c[1], c[2])
+    lv = wp.length(v)
+    n = wp.vec3(0.0)
+    if lv > 0.0:
+        n = (c[3] / lv) * v
+    return wp.vec4(c[3] * lv, n[0], n[1], n[2])
 
 
 @wp.func
@@ -274,3 +302,101 @@ def mesh_grid_kernel(
     if d > 1.0e-9:
         n = q.sign * v / d
     values_out[node] = wp.vec4(q.sign * d, n[0], n[1], n[2])
+
+
+BOX_SLACK = wp.constant(1.0e-6)  # m added to a hand box's half extent: rounding can never cull a point inside
+
+
+@wp.func
+def in_box(x: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> bool:
+    """Whether x lies inside the axis-aligned box [lo, hi]."""
+    return x[0] >= lo[0] and x[1] >= lo[1] and x[2] >= lo[2] and x[0] <= hi[0] and x[1] <= hi[1] and x[2] <= hi[2]
+
+
+@wp.kernel(enable_backward=False)
+def hand_box_kernel(
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    shapes: HandShapes,
+    margin: float,
+    # outputs
+    box_lo_out: wp.array(dtype=wp.vec3),
+    box_hi_out: wp.array(dtype=wp.vec3),
+):
+    """Axis-aligned box (m, object frame) around the bounding spheres of every link of posed hand b, grown by margin
+    (+ BOX_SLACK): no shape reaches a point outside it within margin. Launch dim B; link_rot, link_pos
+    [B, L]; box_lo_out, box_hi_out [B]. Off the tape (a cull)."""
+    b = wp.tid()
+    lo = wp.vec3(1.0e30)
+    hi = wp.vec3(-1.0e30)
+    for link in range(shapes.link_bound_radius.shape[0]):
+        r = shapes.link_bound_radius[link]
+        if r >= 0.0:
+            c = link_pos[b, link] + link_rot[b, link] * shapes.link_bound_centre[link]
+            e = r + margin + BOX_SLACK
+            lo = wp.min(lo, c - wp.vec3(e))
+            hi = wp.max(hi, c + wp.vec3(e))
+    box_lo_out[b] = lo
+    box_hi_out[b] = hi
+
+
+@wp.func
+def barrier_with_gradient(
+    x: wp.vec3,
+    b: int,
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
+    shapes: HandShapes,
+    pair_row: int,
+    d_hat: float,
+    weight: float,
+    # outputs
+    energy_out: wp.array(dtype=float),
+    d_rot_out: wp.array2d(dtype=wp.mat33),
+    d_pos_out: wp.array2d(dtype=wp.vec3),
+) -> wp.vec3:
+    """accumulate_hand_shapes(..., SHAPES_BARRIER, ...) with its gradient in the same pass: adds the energy into
+    energy_out[b] (same terms, same order) and dE/dR, dE/dt of each link into d_rot_out, d_pos_out [B, L]; returns
+    dE/dx. With p = R^T (x - t) in link frame and g = dE/dp: dE/dt = -R g, dE/dR = (x - t) g^T, dE/dx = R g."""
+    row = wp.max(pair_row, 0)
+    d_x = wp.vec3(0.0)
+    for link in range(shapes.link_bound_radius.shape[0]):
+        allowed = pair_row < 0 or shapes.link_pair_mask[row, link] != 0
+        sphere = link_spheres[b, link]
+        if allowed and wp.length(x - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3] + d_hat:
+            R = link_rot[b, link]
+            t = link_pos[b, link]
+            g = wp.vec3(0.0)
+            for s in range(shapes.link_shape_start[link], shapes.link_shape_start[link + 1]):
+                shape_t = shapes.shape_pos[s]
+                bound = shapes.shape_bound_radius[s]
+                if wp.length(x - (t + R * shape_t)) <= bound + d_hat:
+                    shape_R = shapes.shape_rot[s]
+                    p = wp.transpose(shape_R) * (wp.transpose(R) * (x - t) - shape_t)
+                    dn = hand_shape_distance_normal(shapes, s, p, 2.0 * bound + d_hat)
+                    e = barrier(dn[0], d_hat)
+                    if e > 0.0:
+                        wp.atomic_add(energy_out, b, weight * e)
+                        g += (weight * barrier_slope(dn[0], d_hat)) * (shape_R * wp.vec3(dn[1], dn[2], dn[3]))
+            if wp.length_sq(g) > 0.0:
+                wp.atomic_add(d_pos_out, b, link, -(R * g))
+                wp.atomic_add(d_rot_out, b, link, wp.outer(x - t, g))
+                d_x += R * g
+    return d_x
+
+
+@wp.kernel(enable_backward=False)
+def link_spheres_kernel(
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    shapes: HandShapes,
+    # outputs
+    spheres_out: wp.array2d(dtype=wp.vec4),
+):
+    """World bounding sphere (centre, radius; radius -1e30 for links without shapes) of every posed link [B, L], the
+    link cull of barrier_with_gradient. Launch dim (B, L), off the tape."""
+    b, link = wp.tid()
+    c = link_pos[b, link] + link_rot[b, link] * shapes.link_bound_centre[link]
+    r = shapes.link_bound_radius[link]
+    spheres_out[b, link] = wp.vec4(c[0], c[1], c[2], wp.where(r < 0.0, -1.0e30, r))

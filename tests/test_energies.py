@@ -19,8 +19,10 @@ import warpgrasp  # noqa: E402
 from warpgrasp import energy_reference as ref  # noqa: E402
 from warpgrasp.kernels import barriers as kb  # noqa: E402
 from warpgrasp.kernels import energies as ke  # noqa: E402
+from warpgrasp.kernels import geometry as kg  # noqa: E402
 from warpgrasp.kernels import matching as km  # noqa: E402
-from warpgrasp.kernels.hand_shapes import HandShapes, grid_proves_outside, hand_shape_distance  # noqa: E402
+from warpgrasp.kernels.hand_shapes import (HandShapes, grid_proves_outside, hand_box_kernel,  # noqa: E402
+                                          hand_shape_distance)
 from warpgrasp.kinematics import forward_kinematics, transform_samples  # noqa: E402
 from warpgrasp.rotations import matrix_to_r6, random_rotations  # noqa: E402
 from conftest import panda_urdf  # noqa: E402
@@ -67,6 +69,19 @@ def warp_pose(pose, grad=True):
 
 def zeros(n, dtype=float, grad=True):
     return wp.zeros(n, dtype=dtype, device=DEV, requires_grad=grad)
+
+
+def object_barrier(lr, lp, points, shapes, d_hat, w, e, boxes=True):
+    """Launch the object -> hand barrier as the search does: hand boxes (grown by d_hat) first, off the tape; with
+    boxes=False every point passes the box cull."""
+    n = lr.shape[0]
+    lo = wp.full(n, wp.vec3(-1.0e30), dtype=wp.vec3, device=DEV)
+    hi = wp.full(n, wp.vec3(1.0e30), dtype=wp.vec3, device=DEV)
+    if boxes:
+        wp.launch(hand_box_kernel, dim=n, device=DEV, inputs=[lr, lp, shapes, d_hat], outputs=[lo, hi],
+                  record_tape=False)
+    wp.launch(ke.object_hand_barrier_kernel, dim=(n, points.shape[0]), device=DEV,
+              inputs=[lr, lp, points, shapes, lo, hi, d_hat, w], outputs=[e])
 
 
 def run_with_grad(hand, pose_np, energy_fn):
@@ -384,8 +399,7 @@ def test_object_hand_barrier(hand, obj):
 
     def energy_fn(p, lr, lp):
         e = zeros(B)
-        wp.launch(ke.object_hand_barrier_kernel, dim=(B, len(op)), device=DEV,
-                  inputs=[lr, lp, op_w, hand.shapes, d_hat, w], outputs=[e])
+        object_barrier(lr, lp, op_w, hand.shapes, d_hat, w, e)
         energy_fn.frames = (lr.numpy(), lp.numpy())
         return e
 
@@ -400,6 +414,25 @@ def test_object_hand_barrier(hand, obj):
         return ref.object_hand_barrier(R, t, op64, shapes, d_hat, w)
 
     assert_grad_close(g, fd_grad(f, pose), what="object->hand barrier")
+
+
+
+def test_object_barrier_box_cull_changes_nothing(hand, obj):
+    """The hand-box cull skips only points that add nothing: energies and gradients equal the uncut loop's."""
+    rng = np.random.default_rng(16)
+    pose = random_poses(hand, rng, radius=(0.04, 0.06))
+    op_w = wp.array(obj.surface_points.numpy()[:512], dtype=wp.vec3, device=DEV)
+    res = {}
+    for boxes in (True, False):
+        def energy_fn(p, lr, lp, boxes=boxes):
+            e = zeros(B)
+            object_barrier(lr, lp, op_w, hand.shapes, 0.01, 100.0, e, boxes=boxes)
+            return e
+
+        res[boxes] = run_with_grad(hand, pose, energy_fn)
+    assert np.all(res[False][0] > 0.0)
+    np.testing.assert_array_equal(res[True][0], res[False][0])
+    np.testing.assert_array_equal(res[True][1], res[False][1])
 
 
 def test_object_hand_barrier_every_shape_kind(hand):
@@ -436,9 +469,8 @@ def test_object_hand_barrier_every_shape_kind(hand):
             e = zeros(1)
             tape = wp.Tape()
             with tape:
-                wp.launch(ke.object_hand_barrier_kernel, dim=(1, 1), device=DEV,
-                          inputs=[lr, lp, wp.array(o, dtype=wp.vec3, device=DEV), shapes_with(hand, **sub), d_hat,
-                                  1.0], outputs=[e])
+                object_barrier(lr, lp, wp.array(o, dtype=wp.vec3, device=DEV), shapes_with(hand, **sub), d_hat, 1.0,
+                               e)
             tape.backward(grads={e: wp.ones(1, dtype=float, device=DEV)})
             val = e.numpy()[0]
             want = ref.object_hand_barrier(R, t, o.astype(np.float64), one, d_hat)[0]
@@ -607,8 +639,7 @@ def test_panda_mesh_hand():
 
     def energy_fn(p, lr, lp):
         e = zeros(B)
-        wp.launch(ke.object_hand_barrier_kernel, dim=(B, len(op)), device=DEV,
-                  inputs=[lr, lp, op_w, panda.shapes, d_hat, 1.0], outputs=[e])
+        object_barrier(lr, lp, op_w, panda.shapes, d_hat, 1.0, e)
         energy_fn.frames = (lr.numpy(), lp.numpy())
         return e
 
@@ -735,8 +766,7 @@ def test_mesh_shape_grids_match_the_meshes():
     for name, h in (("grid", panda), ("exact", exact)):
         def energy_fn(p, lr, lp, h=h):
             e = zeros(B)
-            wp.launch(ke.object_hand_barrier_kernel, dim=(B, op_w.shape[0]), device=DEV,
-                      inputs=[lr, lp, op_w, h.shapes, 0.01, 1.0], outputs=[e])
+            object_barrier(lr, lp, op_w, h.shapes, 0.01, 1.0, e)
             return e
 
         res[name] = run_with_grad(h, pose, energy_fn)
@@ -745,3 +775,119 @@ def test_mesh_shape_grids_match_the_meshes():
     np.testing.assert_allclose(eg, ee, rtol=0.05)
     cos = np.sum(gg * ge, axis=1) / (np.linalg.norm(gg, axis=1) * np.linalg.norm(ge, axis=1))
     assert np.all(cos > 0.95), cos
+
+
+# ----------------------------------------------- the shape barriers with their gradient written in the forward pass
+
+
+@wp.kernel
+def _barrier_slope_kernel(d: wp.array(dtype=float), d_hat: float, out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = kb.barrier_slope(d[i], d_hat)
+
+
+def test_barrier_slope_is_the_barriers_derivative():
+    """barrier_slope against central differences of the float64 reference barrier, on both pieces and past d_hat."""
+    d_hat = 0.01
+    d = np.array([-0.004, 0.0, 0.0005, 0.00099, 0.0011, 0.003, 0.0099, 0.01, 0.02])
+    out = wp.zeros(len(d), dtype=float, device=DEV)
+    wp.launch(_barrier_slope_kernel, dim=len(d), device=DEV,
+              inputs=[wp.array(d.astype(np.float32), dtype=float, device=DEV), d_hat], outputs=[out])
+    h = 1e-9
+    fd = (ref.barrier(d + h, d_hat) - ref.barrier(d - h, d_hat)) / (2 * h)
+    np.testing.assert_allclose(out.numpy(), fd, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(out.numpy(), ref.barrier_grad(d, d_hat), rtol=1e-4, atol=1e-7)
+    assert out.numpy()[-2] == 0.0 and out.numpy()[-1] == 0.0
+
+
+@wp.kernel
+def _primitive_kernel(kind: int, size: wp.vec3, points: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec4),
+                      plain: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = kg.primitive_sdf_normal(kind, size, points[i])
+    plain[i] = kg.shape_sdf(kind, size, wp.uint64(0), points[i], 1.0)
+
+
+@pytest.mark.parametrize("kind, size", [(0, (0.02, 0.01, 0.03)), (1, (0.015, 0, 0)), (2, (0.01, 0.02, 0)),
+                                        (3, (0.012, 0.025, 0))], ids=["box", "sphere", "capsule", "cylinder"])
+def test_primitive_sdf_normal_is_the_sdf_gradient(kind, size):
+    """Distance equal to shape_sdf's; gradient equal to central differences of the float64 reference SDF at points
+    inside and outside (box: faces, edges and corners; cylinder: side, caps and rims)."""
+    rng = np.random.default_rng(kind)
+    p = rng.uniform(-0.035, 0.035, size=(400, 3))
+    out = wp.zeros(len(p), dtype=wp.vec4, device=DEV)
+    plain = wp.zeros(len(p), dtype=float, device=DEV)
+    wp.launch(_primitive_kernel, dim=len(p), device=DEV,
+              inputs=[kind, wp.vec3(*size), wp.array(p.astype(np.float32), dtype=wp.vec3, device=DEV)],
+              outputs=[out, plain])
+    got = out.numpy()
+    np.testing.assert_array_equal(got[:, 0], plain.numpy())
+    size64 = np.array(size, dtype=np.float64)
+    h = 1e-7
+    fd = np.stack([(ref._shape_sdf(kind, size64, None, p + h * e) - ref._shape_sdf(kind, size64, None, p - h * e))
+                   / (2 * h) for e in np.eye(3)], axis=1)
+    assert np.mean(got[:, 0] < 0) > 0.02  # some points inside
+    np.testing.assert_allclose(got[:, 1:], fd, atol=2e-3)
+
+
+def _barrier_pair(hand, pose, what, points=None, d_hat=0.01, w=50.0):
+    """(energy, d energy / d pose) of one barrier through the taped kernel and through the one-pass launcher."""
+    B_, L = pose.shape[0], hand.link_count
+    res = []
+    for fused in (False, True):
+        def energy_fn(p, lr, lp, fused=fused):
+            e = zeros(B_)
+            if what == "object":
+                lo, hi = wp.zeros(B_, dtype=wp.vec3, device=DEV), wp.zeros(B_, dtype=wp.vec3, device=DEV)
+                wp.launch(hand_box_kernel, dim=B_, device=DEV, inputs=[lr, lp, hand.shapes, d_hat], outputs=[lo, hi],
+                          record_tape=False)
+                if fused:
+                    ke.launch_object_hand_barrier(lr, lp, points, hand.shapes, lo, hi, d_hat, w, e,
+                                                  ke.barrier_scratch(B_, L, device=DEV))
+                else:
+                    wp.launch(ke.object_hand_barrier_kernel, dim=(B_, points.shape[0]), device=DEV,
+                              inputs=[lr, lp, points, hand.shapes, lo, hi, d_hat, w], outputs=[e])
+            else:
+                z, _ = transform_samples(hand, lr, lp, "collision")
+                if fused:
+                    ke.launch_self_collision_barrier(z, hand.collision_link, lr, lp, hand.shapes, d_hat, w, e,
+                                                     ke.barrier_scratch(B_, L, z.shape[1], DEV))
+                else:
+                    wp.launch(ke.self_collision_barrier_kernel, dim=z.shape, device=DEV,
+                              inputs=[z, hand.collision_link, lr, lp, hand.shapes, d_hat, w], outputs=[e])
+            return e
+
+        res.append(run_with_grad(hand, pose, energy_fn))
+    return res
+
+
+@pytest.mark.parametrize("what", ["object", "self"])
+def test_one_pass_barriers_equal_the_taped_kernels(hand, obj, what):
+    """The search's one-pass barriers (energy and gradient in the forward pass, kernels.energies.launch_*) give the
+    taped kernels' energies exactly and their gradients (checked against finite differences above) within float32
+    rounding: the test hand (box, sphere, cylinder and mesh shapes) and the Panda's mesh hand with distance grids."""
+    rng = np.random.default_rng(21)
+    pose = random_poses(hand, rng, radius=(0.03, 0.05))
+    if what == "self":
+        pose[:, 9] = rng.uniform(-0.5, -0.3, B)  # fingers bent toward each other
+        pose[:, 10] = rng.uniform(0.3, 0.5, B)
+    pts = wp.array(obj.surface_points.numpy()[:400], dtype=wp.vec3, device=DEV)
+    cases = [(hand, pose, 0.01 if what == "object" else 0.02)]
+    if PANDA_URDF:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            panda = warpgrasp.load_hand(PANDA_URDF, device=DEV)
+        can = warpgrasp.load_object("can", device=DEV)
+        pp = np.zeros((B, panda.pose_size))
+        pp[:, 3], pp[:, 7] = 1.0, 1.0
+        pp[:, 9:] = panda.open_q
+        R, t = ref.link_frames(panda, pp)
+        pp[:, :3] = -t[:, panda.palm_link] + rng.normal(scale=0.03, size=(B, 3))
+        cases.append((panda, pp.astype(np.float32).astype(np.float64), 0.01))
+        pts_can = wp.array(can.surface_points.numpy()[::4], dtype=wp.vec3, device=DEV)
+    for k, (h, p, d_hat) in enumerate(cases):
+        (e0, g0), (e1, g1) = _barrier_pair(h, p, what, pts if k == 0 else pts_can, d_hat)
+        if what == "object" or k == 0:
+            assert np.all(e0 > 0.0), k
+        np.testing.assert_array_equal(e1, e0)
+        np.testing.assert_allclose(g1, g0, rtol=1e-4, atol=1e-5 * (1.0 + np.abs(g0).max()))

@@ -15,6 +15,7 @@ from warpgrasp.errors import OptionsError
 from warpgrasp.gendex import FitOptions, fit_contact_map
 from warpgrasp.kernels import contact_map as ck
 from warpgrasp.kernels import matching
+from warpgrasp.kernels.hand_shapes import hand_box_kernel
 from warpgrasp.kinematics import forward_kinematics, to_pose_array, transform_samples
 
 from conftest import random_poses
@@ -122,7 +123,7 @@ def test_object_penetration_hand_box_cull_keeps_the_energy(allegro_can):
         return out.numpy()
 
     lo, hi = wp.zeros(B, dtype=wp.vec3, device="cpu"), wp.zeros(B, dtype=wp.vec3, device="cpu")
-    wp.launch(ck.hand_box_kernel, dim=B, device="cpu", inputs=[link_rot, link_pos, hand.shapes, margin],
+    wp.launch(hand_box_kernel, dim=B, device="cpu", inputs=[link_rot, link_pos, hand.shapes, margin],
               outputs=[lo, hi])
     everywhere = (wp.array(np.full((B, 3), -1e9, np.float32), dtype=wp.vec3, device="cpu"),
                   wp.array(np.full((B, 3), 1e9, np.float32), dtype=wp.vec3, device="cpu"))

@@ -45,6 +45,7 @@ from .contact_maps import GAMMA, SHARPNESS
 from .devices import check_same_device
 from .kernels import contact_map as cmap_kernels
 from .kernels import energies, matching, optim, scene as scene_kernels
+from .kernels.hand_shapes import hand_box_kernel
 from .kernels.kinematics import kinematics
 from .kinematics import check_pose
 from .seeds import palm_in_root
@@ -115,10 +116,17 @@ def _collision_hand(s, out, w):
               inputs=[s.col, s.col_c, s.col_cn, s.hand.spec.object_threshold, w], outputs=[out])
 
 
+def _barrier_boxes(s):
+    """The posed hands' boxes grown by the object barrier's reach, off the tape: the object -> hand barriers' cull."""
+    wp.launch(hand_box_kernel, dim=s.B, device=s.device,
+              inputs=[s.link_rot, s.link_pos, s.hand.shapes, s.hand.spec.object_threshold],
+              outputs=[s.barrier_lo, s.barrier_hi], record_tape=False)
+    return s.barrier_lo, s.barrier_hi
+
+
 def _collision_object(s, out, w):
-    wp.launch(energies.object_hand_barrier_kernel, dim=(s.B, s.barrier_points.shape[0]), device=s.device,
-              inputs=[s.link_rot, s.link_pos, s.barrier_points, s.hand.shapes, s.hand.spec.object_threshold, w],
-              outputs=[out])
+    energies.launch_object_hand_barrier(s.link_rot, s.link_pos, s.barrier_points, s.hand.shapes, *_barrier_boxes(s),
+                                        s.hand.spec.object_threshold, w, out, s.scratch("collision_object"))
 
 
 def _joint_limit(s, out, w):
@@ -128,9 +136,8 @@ def _joint_limit(s, out, w):
 
 def _self_collision(s, out, w):
     h = s.hand
-    wp.launch(energies.self_collision_barrier_kernel, dim=(s.B, h.collision_count), device=s.device,
-              inputs=[s.col, h.collision_link, s.link_rot, s.link_pos, h.shapes, h.spec.self_threshold, w],
-              outputs=[out])
+    energies.launch_self_collision_barrier(s.col, h.collision_link, s.link_rot, s.link_pos, h.shapes,
+                                           h.spec.self_threshold, w, out, s.scratch("self_collision", points=True))
 
 
 def _collision_scene(s, out, w):
@@ -141,9 +148,8 @@ def _collision_scene(s, out, w):
 
 def _object_scene(s, out, w):
     if s.obstacles.cloud is not None:
-        wp.launch(energies.object_hand_barrier_kernel, dim=(s.B, s.obs_points.shape[0]), device=s.device,
-                  inputs=[s.link_rot, s.link_pos, s.obs_points, s.hand.shapes, s.hand.spec.object_threshold, w],
-                  outputs=[out])
+        energies.launch_object_hand_barrier(s.link_rot, s.link_pos, s.obs_points, s.hand.shapes, *_barrier_boxes(s),
+                                            s.hand.spec.object_threshold, w, out, s.scratch("object_scene"))
 
 
 def _table(s, out, w):
@@ -167,7 +173,7 @@ def _penetration(s, out, w):
     wp.launch(cmap_kernels.hand_object_penetration_kernel, dim=(s.B, h.collision_count), device=s.device,
               inputs=[s.col, s.col_c, s.col_cn, margin, w / h.collision_count], outputs=[out])
     # the hands' boxes, off the tape: object points outside one cannot be within margin of that hand's shapes
-    wp.launch(cmap_kernels.hand_box_kernel, dim=s.B, device=s.device, inputs=[s.link_rot, s.link_pos, h.shapes, margin],
+    wp.launch(hand_box_kernel, dim=s.B, device=s.device, inputs=[s.link_rot, s.link_pos, h.shapes, margin],
               outputs=[s.hand_lo, s.hand_hi], record_tape=False)
     wp.launch(cmap_kernels.object_hand_penetration_kernel, dim=(s.B, s.pen_points.shape[0]), device=s.device,
               inputs=[s.link_rot, s.link_pos, s.pen_points, h.shapes, s.hand_lo, s.hand_hi, margin,
@@ -283,6 +289,8 @@ class Search:
         self.ones = wp.ones(B, dtype=float, device=d)
         self.active = wp.ones(B, dtype=int, device=d)
         self.counter = wp.zeros(1, dtype=int, device=d)
+        self.barrier_lo, self.barrier_hi = z(B, wp.vec3), z(B, wp.vec3)  # hand boxes of the object -> hand barriers
+        self._scratch = {}
         self.lr, self.lower, self.upper, self.dof_lower, self.dof_upper = adam_groups(
             hand, options.lr_translation, options.lr_rotation, options.lr_joint)
         self.com = wp.vec3(*obj.center_of_mass.astype(np.float32))
@@ -312,6 +320,14 @@ class Search:
         self._field = None if field is None else field.struct
         self.cuda_graph = bool(cuda_graph) and wp.get_device(d).is_cuda
         self.graphs = {}
+
+    def scratch(self, term: str, points: bool = False) -> tuple:
+        """Gradient buffers of a one-pass barrier term (kernels.energies.barrier_scratch), made on first use (the
+        first, eager step) and reused."""
+        if term not in self._scratch:
+            Q = self.hand.collision_count if points else 0
+            self._scratch[term] = energies.barrier_scratch(self.B, self.hand.link_count, Q, self.device)
+        return self._scratch[term]
 
     # -- pieces of a step -------------------------------------------------------------------------------------
     def kinematics(self):
