@@ -13,7 +13,8 @@ unmatched point, which is skipped.
 import warp as wp
 
 from .barriers import barrier
-from .hand_shapes import SHAPES_BARRIER, HandShapes, accumulate_hand_shapes, barrier_with_gradient, in_box, link_spheres_kernel
+from .hand_shapes import (SHAPES_BARRIER, HandShapes, accumulate_hand_shapes, in_box, link_spheres_kernel,
+                          shapes_with_gradient)
 from .kinematics import POSE_JOINT_START
 
 # Inside the force-closure sqrt so its gradient stays finite when the residual wrench is 0.
@@ -193,7 +194,8 @@ def object_hand_barrier_gradient_kernel(
     b, i = wp.tid()
     x = object_points[i]
     if in_box(x, hand_lo[b], hand_hi[b]):
-        barrier_with_gradient(x, b, link_rot, link_pos, link_spheres, shapes, -1, d_hat, weight, energy_out, d_rot_out, d_pos_out)
+        shapes_with_gradient(x, b, link_rot, link_pos, link_spheres, shapes, -1, SHAPES_BARRIER, d_hat, weight,
+                             energy_out, d_rot_out, d_pos_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -215,8 +217,8 @@ def self_collision_barrier_gradient_kernel(
     """self_collision_barrier_kernel's energy, plus its gradient: d_rot_out, d_pos_out [B, L] (added; zero them
     first) and dE/d points [B, Q] (written). Launch dim (B, Q), off the tape."""
     b, i = wp.tid()
-    d_points_out[b, i] = barrier_with_gradient(points[b, i], b, link_rot, link_pos, link_spheres, shapes, point_link[i], d_hat,
-                                               weight, energy_out, d_rot_out, d_pos_out)
+    d_points_out[b, i] = shapes_with_gradient(points[b, i], b, link_rot, link_pos, link_spheres, shapes, point_link[i],
+                                              SHAPES_BARRIER, d_hat, weight, energy_out, d_rot_out, d_pos_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -272,7 +274,7 @@ def launch_object_hand_barrier(link_rot, link_pos, object_points, shapes, hand_l
     here in one pass, chained in the backward pass. scratch: barrier_scratch(B, L) (the caller's, reused, so a
     step loop does not allocate)."""
     d_rot, d_pos, spheres = scratch[:3]
-    _link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
+    link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
     wp.launch(object_hand_barrier_gradient_kernel, dim=(link_rot.shape[0], object_points.shape[0]),
               device=link_rot.device,
               inputs=[link_rot, link_pos, spheres, object_points, shapes, hand_lo, hand_hi, d_hat, weight],
@@ -284,7 +286,7 @@ def launch_self_collision_barrier(points, point_link, link_rot, link_pos, shapes
     """self_collision_barrier_kernel's energy into energy_out [B], its gradient as launch_object_hand_barrier's;
     scratch: barrier_scratch(B, L, Q)."""
     d_rot, d_pos, spheres, d_points = scratch
-    _link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
+    link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
     wp.launch(self_collision_barrier_gradient_kernel, dim=points.shape, device=points.device,
               inputs=[points, point_link, link_rot, link_pos, spheres, shapes, d_hat, weight],
               outputs=[energy_out, d_rot, d_pos, d_points], record_tape=False)
@@ -299,7 +301,8 @@ def barrier_scratch(B: int, L: int, Q: int = 0, device=None) -> tuple:
     return bufs + ((wp.zeros((B, Q), dtype=wp.vec3, device=device),) if Q else ())
 
 
-def _link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres):
+def link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres):
+    """Zero the gradient buffers and fill the link spheres: what every launch_* does first."""
     d_rot.zero_()
     d_pos.zero_()
     wp.launch(link_spheres_kernel, dim=link_rot.shape, device=link_rot.device, inputs=[link_rot, link_pos, shapes],

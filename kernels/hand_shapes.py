@@ -8,9 +8,10 @@ sphere is, and only then evaluates a signed distance. Three kernels families rea
     SHAPES_DEPTH    max(-sdf, 0)                        maxed  (final-check penetration depths)
     SHAPES_LINEAR   weight * relu(reach - sdf)          summed (GenDexGrasp's linear penetration energy)
 
-barrier_with_gradient is the SHAPES_BARRIER loop that also writes its gradient (analytic SDF gradients,
-hand_shape_distance_normal), so the search's barriers skip the taped loop's replay in the backward pass
-(kernels.energies.launch_object_hand_barrier / launch_self_collision_barrier).
+shapes_with_gradient is the SHAPES_BARRIER / SHAPES_LINEAR loop that also writes its gradient (analytic SDF
+gradients, hand_shape_distance_normal), so the search's barriers and E_pen skip the taped loop's replay in the
+backward pass (kernels.energies.launch_object_hand_barrier / launch_self_collision_barrier,
+kernels.contact_map.launch_object_hand_penetration).
 """
 
 import warp as wp
@@ -341,7 +342,7 @@ def hand_box_kernel(
 
 
 @wp.func
-def barrier_with_gradient(
+def shapes_with_gradient(
     x: wp.vec3,
     b: int,
     link_rot: wp.array2d(dtype=wp.mat33),
@@ -349,36 +350,45 @@ def barrier_with_gradient(
     link_spheres: wp.array2d(dtype=wp.vec4),
     shapes: HandShapes,
     pair_row: int,
-    d_hat: float,
+    mode: int,
+    reach: float,
     weight: float,
     # outputs
     energy_out: wp.array(dtype=float),
     d_rot_out: wp.array2d(dtype=wp.mat33),
     d_pos_out: wp.array2d(dtype=wp.vec3),
 ) -> wp.vec3:
-    """accumulate_hand_shapes(..., SHAPES_BARRIER, ...) with its gradient in the same pass: adds the energy into
-    energy_out[b] (same terms, same order) and dE/dR, dE/dt of each link into d_rot_out, d_pos_out [B, L]; returns
-    dE/dx. With p = R^T (x - t) in link frame and g = dE/dp: dE/dt = -R g, dE/dR = (x - t) g^T, dE/dx = R g."""
+    """accumulate_hand_shapes(..., mode, reach, ...) for SHAPES_BARRIER or SHAPES_LINEAR with its gradient in the same
+    pass: adds the energy into energy_out[b] (same terms, same order) and dE/dR, dE/dt of each link into d_rot_out,
+    d_pos_out [B, L]; returns dE/dx. link_spheres [B, L]: link_spheres_kernel's. With p = R^T (x - t) in link frame and
+    g = dE/dp: dE/dt = -R g, dE/dR = (x - t) g^T, dE/dx = R g."""
     row = wp.max(pair_row, 0)
     d_x = wp.vec3(0.0)
     for link in range(shapes.link_bound_radius.shape[0]):
         allowed = pair_row < 0 or shapes.link_pair_mask[row, link] != 0
         sphere = link_spheres[b, link]
-        if allowed and wp.length(x - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3] + d_hat:
+        if allowed and wp.length(x - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3] + reach:
             R = link_rot[b, link]
             t = link_pos[b, link]
             g = wp.vec3(0.0)
             for s in range(shapes.link_shape_start[link], shapes.link_shape_start[link + 1]):
                 shape_t = shapes.shape_pos[s]
                 bound = shapes.shape_bound_radius[s]
-                if wp.length(x - (t + R * shape_t)) <= bound + d_hat:
+                if wp.length(x - (t + R * shape_t)) <= bound + reach:
                     shape_R = shapes.shape_rot[s]
                     p = wp.transpose(shape_R) * (wp.transpose(R) * (x - t) - shape_t)
-                    dn = hand_shape_distance_normal(shapes, s, p, 2.0 * bound + d_hat)
-                    e = barrier(dn[0], d_hat)
+                    dn = hand_shape_distance_normal(shapes, s, p, 2.0 * bound + reach)
+                    e = float(0.0)
+                    slope = float(0.0)
+                    if mode == SHAPES_BARRIER:
+                        e = barrier(dn[0], reach)
+                        slope = barrier_slope(dn[0], reach)
+                    elif dn[0] < reach:
+                        e = reach - dn[0]
+                        slope = -1.0
                     if e > 0.0:
                         wp.atomic_add(energy_out, b, weight * e)
-                        g += (weight * barrier_slope(dn[0], d_hat)) * (shape_R * wp.vec3(dn[1], dn[2], dn[3]))
+                        g += (weight * slope) * (shape_R * wp.vec3(dn[1], dn[2], dn[3]))
             if wp.length_sq(g) > 0.0:
                 wp.atomic_add(d_pos_out, b, link, -(R * g))
                 wp.atomic_add(d_rot_out, b, link, wp.outer(x - t, g))
@@ -395,7 +405,7 @@ def link_spheres_kernel(
     spheres_out: wp.array2d(dtype=wp.vec4),
 ):
     """World bounding sphere (centre, radius; radius -1e30 for links without shapes) of every posed link [B, L], the
-    link cull of barrier_with_gradient. Launch dim (B, L), off the tape."""
+    link cull of shapes_with_gradient. Launch dim (B, L), off the tape."""
     b, link = wp.tid()
     c = link_pos[b, link] + link_rot[b, link] * shapes.link_bound_centre[link]
     r = shapes.link_bound_radius[link]

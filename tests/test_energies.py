@@ -18,6 +18,7 @@ wp.config.quiet = True
 import warpgrasp  # noqa: E402
 from warpgrasp import energy_reference as ref  # noqa: E402
 from warpgrasp.kernels import barriers as kb  # noqa: E402
+from warpgrasp.kernels import contact_map as ck  # noqa: E402
 from warpgrasp.kernels import energies as ke  # noqa: E402
 from warpgrasp.kernels import geometry as kg  # noqa: E402
 from warpgrasp.kernels import matching as km  # noqa: E402
@@ -837,15 +838,16 @@ def _barrier_pair(hand, pose, what, points=None, d_hat=0.01, w=50.0):
     for fused in (False, True):
         def energy_fn(p, lr, lp, fused=fused):
             e = zeros(B_)
-            if what == "object":
+            if what in ("object", "penetration"):
                 lo, hi = wp.zeros(B_, dtype=wp.vec3, device=DEV), wp.zeros(B_, dtype=wp.vec3, device=DEV)
                 wp.launch(hand_box_kernel, dim=B_, device=DEV, inputs=[lr, lp, hand.shapes, d_hat], outputs=[lo, hi],
                           record_tape=False)
+                launcher, kernel = ((ke.launch_object_hand_barrier, ke.object_hand_barrier_kernel) if what == "object"
+                                    else (ck.launch_object_hand_penetration, ck.object_hand_penetration_kernel))
                 if fused:
-                    ke.launch_object_hand_barrier(lr, lp, points, hand.shapes, lo, hi, d_hat, w, e,
-                                                  ke.barrier_scratch(B_, L, device=DEV))
+                    launcher(lr, lp, points, hand.shapes, lo, hi, d_hat, w, e, ke.barrier_scratch(B_, L, device=DEV))
                 else:
-                    wp.launch(ke.object_hand_barrier_kernel, dim=(B_, points.shape[0]), device=DEV,
+                    wp.launch(kernel, dim=(B_, points.shape[0]), device=DEV,
                               inputs=[lr, lp, points, hand.shapes, lo, hi, d_hat, w], outputs=[e])
             else:
                 z, _ = transform_samples(hand, lr, lp, "collision")
@@ -861,10 +863,11 @@ def _barrier_pair(hand, pose, what, points=None, d_hat=0.01, w=50.0):
     return res
 
 
-@pytest.mark.parametrize("what", ["object", "self"])
+@pytest.mark.parametrize("what", ["object", "self", "penetration"])
 def test_one_pass_barriers_equal_the_taped_kernels(hand, obj, what):
-    """The search's one-pass barriers (energy and gradient in the forward pass, kernels.energies.launch_*) give the
-    taped kernels' energies exactly and their gradients (checked against finite differences above) within float32
+    """The search's one-pass barriers and GenDexGrasp's E_pen (energy and gradient in the forward pass,
+    kernels.energies.launch_*, kernels.contact_map.launch_object_hand_penetration) give the taped kernels' energies
+    exactly and their gradients (checked against finite differences above) within float32
     rounding: the test hand (box, sphere, cylinder and mesh shapes) and the Panda's mesh hand with distance grids."""
     rng = np.random.default_rng(21)
     pose = random_poses(hand, rng, radius=(0.03, 0.05))
@@ -887,7 +890,7 @@ def test_one_pass_barriers_equal_the_taped_kernels(hand, obj, what):
         pts_can = wp.array(can.surface_points.numpy()[::4], dtype=wp.vec3, device=DEV)
     for k, (h, p, d_hat) in enumerate(cases):
         (e0, g0), (e1, g1) = _barrier_pair(h, p, what, pts if k == 0 else pts_can, d_hat)
-        if what == "object" or k == 0:
+        if what != "self" or k == 0:
             assert np.all(e0 > 0.0), k
         np.testing.assert_array_equal(e1, e0)
         np.testing.assert_allclose(g1, g0, rtol=1e-4, atol=1e-5 * (1.0 + np.abs(g0).max()))

@@ -175,9 +175,8 @@ def _penetration(s, out, w):
     # the hands' boxes, off the tape: object points outside one cannot be within margin of that hand's shapes
     wp.launch(hand_box_kernel, dim=s.B, device=s.device, inputs=[s.link_rot, s.link_pos, h.shapes, margin],
               outputs=[s.hand_lo, s.hand_hi], record_tape=False)
-    wp.launch(cmap_kernels.object_hand_penetration_kernel, dim=(s.B, s.pen_points.shape[0]), device=s.device,
-              inputs=[s.link_rot, s.link_pos, s.pen_points, h.shapes, s.hand_lo, s.hand_hi, margin,
-                      w / s.pen_points.shape[0]], outputs=[out])
+    cmap_kernels.launch_object_hand_penetration(s.link_rot, s.link_pos, s.pen_points, h.shapes, s.hand_lo, s.hand_hi,
+                                                margin, w / s.pen_points.shape[0], out, s.scratch("penetration"))
 
 
 for _term in (

@@ -55,13 +55,12 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
     pose = np.array(pose, dtype=np.float64)
     if steps <= 0 or len(pose) == 0:
         return pose
-    B = len(pose)
     fractions = np.linspace(0.0, opt.squeeze_refine_reach, steps + 1)[1:]
     chk_opt = opt.replace(wrench_sweeps=1)  # penetration and contacts only: the wrench score is not read here
     for bit, dofs in finger_dofs(hand):
         if len(dofs) == 0:
             continue
-        base = measure(hand, obj, pose, chk_opt)
+        base = measure(hand, obj, pose, chk_opt, depths=False)  # contacts only; depths below, where a pose may change
         todo = np.flatnonzero((base["touching_fingers"] & bit) != bit)
         if len(todo) == 0:
             continue
@@ -98,9 +97,11 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
         if len(rows) == 0:
             continue
         final = at(hi[rows], rows)
-        _, chk = touches(final, depths=True)
-        limit = np.maximum(base["penetration_mm"][todo[rows]], opt.squeeze_refine_penetration_mm)
-        self_limit = np.maximum(base["self_penetration_mm"][todo[rows]], opt.max_self_penetration_mm)
-        ok = (chk["penetration_mm"] <= limit) & (chk["self_penetration_mm"] <= self_limit)
+        m = len(rows)  # the refined poses and their starting poses, depths in one call
+        chk = measure(hand, obj, np.concatenate([final, pose[todo[rows]]]), chk_opt)
+        pen, self_pen = chk["penetration_mm"], chk["self_penetration_mm"]
+        limit = np.maximum(pen[m:], opt.squeeze_refine_penetration_mm)
+        self_limit = np.maximum(self_pen[m:], opt.max_self_penetration_mm)
+        ok = (pen[:m] <= limit) & (self_pen[:m] <= self_limit)
         pose[todo[rows[ok]]] = final[ok]
     return pose
