@@ -7,7 +7,7 @@ with the planner's terms and three more (search.SCENE_TERMS), the obstacles an a
 
     collision_scene  hand collision samples vs the obstacle cloud   (kernels.energies.hand_object_barrier_kernel,
                      nearest obstacle points from kernels.matching.match_near_points_kernel, re-queried each step)
-    object_scene     obstacle points vs the hand's shapes            (kernels.energies.object_hand_barrier_kernel)
+    object_scene     obstacle points vs the hand's shapes            (kernels.energies.launch_object_hand_barrier)
     table            hand collision samples vs the half-space        (kernels.scene.half_space_barrier_kernel)
 
 each weighted by PlanOptions.weight_collision with the hand's object barrier threshold. Seeds sit on the target
