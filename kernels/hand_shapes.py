@@ -410,3 +410,29 @@ def link_spheres_kernel(
     c = link_pos[b, link] + link_rot[b, link] * shapes.link_bound_centre[link]
     r = shapes.link_bound_radius[link]
     spheres_out[b, link] = wp.vec4(c[0], c[1], c[2], wp.where(r < 0.0, -1.0e30, r))
+
+
+@wp.func
+def deepest_in_hand(
+    x: wp.vec3,
+    b: int,
+    link_rot: wp.array2d(dtype=wp.mat33),
+    link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
+    shapes: HandShapes,
+    pair_row: int,
+    # outputs
+    depth_out: wp.array(dtype=float),
+):
+    """accumulate_hand_shapes(..., SHAPES_DEPTH, ...) with the link cull read from link_spheres [B, L]
+    (link_spheres_kernel) instead of posing each link's bounding sphere per point: the same depths, maxed into
+    depth_out[b]."""
+    row = wp.max(pair_row, 0)
+    for link in range(shapes.link_bound_radius.shape[0]):
+        allowed = pair_row < 0 or shapes.link_pair_mask[row, link] != 0
+        sphere = link_spheres[b, link]
+        if allowed and wp.length(x - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3]:
+            for s in range(shapes.link_shape_start[link], shapes.link_shape_start[link + 1]):
+                depth = posed_shape_depth(x, link_rot[b, link], link_pos[b, link], shapes, s)
+                if depth > 0.0:
+                    wp.atomic_max(depth_out, b, depth)
