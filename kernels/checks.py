@@ -4,7 +4,7 @@ import warp as wp
 
 from .field import ObjectField, field_proves_outside
 from .geometry import object_closest
-from .hand_shapes import HandShapes, deepest_in_hand, link_spheres_kernel
+from .hand_shapes import SHAPES_DEPTH, HandShapes, accumulate_hand_shapes, link_spheres
 from .matching import outside_box
 
 
@@ -72,7 +72,8 @@ def object_into_hand_depth_kernel(
     (link_spheres_kernel); depth_out [B], zeroed. Catches thin objects between finger samples that the hand -> object
     query misses."""
     b, i = wp.tid()
-    deepest_in_hand(object_points[i], b, link_rot, link_pos, link_spheres, shapes, -1, depth_out)
+    accumulate_hand_shapes(object_points[i], b, link_rot, link_pos, link_spheres, shapes, -1, SHAPES_DEPTH, 0.0, 1.0,
+                           depth_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -89,7 +90,8 @@ def self_penetration_depth_kernel(
     """Deepest hand collision sample inside a shape of another link that may not touch it
     (shapes.link_pair_mask [L, L] == 1). points [B, Q], point_link [Q]; link_spheres [B, L]; depth_out [B], zeroed."""
     b, i = wp.tid()
-    deepest_in_hand(points[b, i], b, link_rot, link_pos, link_spheres, shapes, point_link[i], depth_out)
+    accumulate_hand_shapes(points[b, i], b, link_rot, link_pos, link_spheres, shapes, point_link[i], SHAPES_DEPTH,
+                           0.0, 1.0, depth_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -132,9 +134,7 @@ def penetration_depths(hand, obj, link_rot, link_pos, check_points, object_point
     else:
         wp.launch(hand_into_object_depth_kernel, dim=(B, check_points.shape[1]), device=hand.device,
                   inputs=[obj.mesh.id, obj.sign_method, max_dist, lo, hi, check_points], outputs=[hand_depth_out])
-    spheres = wp.empty(link_rot.shape, dtype=wp.vec4, device=hand.device)
-    wp.launch(link_spheres_kernel, dim=link_rot.shape, device=hand.device, inputs=[link_rot, link_pos, hand.shapes],
-              outputs=[spheres])
+    spheres = link_spheres(link_rot, link_pos, hand.shapes)
     wp.launch(object_into_hand_depth_kernel, dim=(B, object_points.shape[0]), device=hand.device,
               inputs=[object_points, link_rot, link_pos, spheres, hand.shapes], outputs=[object_depth_out])
     if self_depth_out is not None:

@@ -21,7 +21,7 @@ finite when a hand point sits exactly on o (d = 0); C(d = 0) = 0.999 instead of 
 import numpy as np
 import warp as wp
 
-from .energies import link_spheres, record_chain_rule
+from .energies import prepare_gradient, record_chain_rule
 from .hand_shapes import SHAPES_LINEAR, HandShapes, accumulate_hand_shapes, in_box, shapes_with_gradient
 
 CONTACT_DIST_EPS = wp.constant(1.0e-16)  # m^2, inside |h - o|: d >= 1e-8 m
@@ -272,6 +272,7 @@ def hand_object_penetration_kernel(
 def object_hand_penetration_kernel(
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
     object_points: wp.array(dtype=wp.vec3),
     shapes: HandShapes,
     hand_lo: wp.array(dtype=wp.vec3),
@@ -288,7 +289,8 @@ def object_hand_penetration_kernel(
     b, i = wp.tid()
     x = object_points[i]
     if in_box(x, hand_lo[b], hand_hi[b]):
-        accumulate_hand_shapes(x, b, link_rot, link_pos, shapes, -1, SHAPES_LINEAR, margin, weight, energy_out)
+        accumulate_hand_shapes(x, b, link_rot, link_pos, link_spheres, shapes, -1, SHAPES_LINEAR, margin, weight,
+                               energy_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -320,8 +322,7 @@ def launch_object_hand_penetration(link_rot, link_pos, object_points, shapes, ha
                                    energy_out, scratch):
     """object_hand_penetration_kernel's energy into energy_out [B], its gradient written in the same pass and chained
     on the active tape (as kernels.energies.launch_object_hand_barrier; scratch: energies.barrier_scratch(B, L))."""
-    d_rot, d_pos, spheres = scratch[:3]
-    link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
+    d_rot, d_pos, spheres = prepare_gradient(link_rot, link_pos, shapes, scratch)
     wp.launch(object_hand_penetration_gradient_kernel, dim=(link_rot.shape[0], object_points.shape[0]),
               device=link_rot.device,
               inputs=[link_rot, link_pos, spheres, object_points, shapes, hand_lo, hand_hi, margin, weight],

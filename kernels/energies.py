@@ -13,7 +13,7 @@ unmatched point, which is skipped.
 import warp as wp
 
 from .barriers import barrier
-from .hand_shapes import (SHAPES_BARRIER, HandShapes, accumulate_hand_shapes, in_box, link_spheres_kernel,
+from .hand_shapes import (SHAPES_BARRIER, HandShapes, accumulate_hand_shapes, in_box, link_spheres,
                           shapes_with_gradient)
 from .kinematics import POSE_JOINT_START
 
@@ -121,6 +121,7 @@ def hand_object_barrier_kernel(
 def object_hand_barrier_kernel(
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
     object_points: wp.array(dtype=wp.vec3),
     shapes: HandShapes,
     hand_lo: wp.array(dtype=wp.vec3),
@@ -140,7 +141,8 @@ def object_hand_barrier_kernel(
     b, i = wp.tid()
     x = object_points[i]
     if in_box(x, hand_lo[b], hand_hi[b]):
-        accumulate_hand_shapes(x, b, link_rot, link_pos, shapes, -1, SHAPES_BARRIER, d_hat, weight, energy_out)
+        accumulate_hand_shapes(x, b, link_rot, link_pos, link_spheres, shapes, -1, SHAPES_BARRIER, d_hat, weight,
+                               energy_out)
 
 
 @wp.kernel
@@ -149,6 +151,7 @@ def self_collision_barrier_kernel(
     point_link: wp.array(dtype=int),
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
     shapes: HandShapes,
     d_hat: float,
     weight: float,
@@ -162,7 +165,8 @@ def self_collision_barrier_kernel(
     link_rot, link_pos [B, L]. d_hat is the hand's self_threshold.
     """
     b, i = wp.tid()
-    accumulate_hand_shapes(points[b, i], b, link_rot, link_pos, shapes, point_link[i], SHAPES_BARRIER, d_hat, weight,
+    accumulate_hand_shapes(points[b, i], b, link_rot, link_pos, link_spheres, shapes, point_link[i], SHAPES_BARRIER,
+                           d_hat, weight,
                            energy_out)
 
 
@@ -273,8 +277,7 @@ def launch_object_hand_barrier(link_rot, link_pos, object_points, shapes, hand_l
     """object_hand_barrier_kernel's energy into energy_out [B], its gradient through the active tape: computed
     here in one pass, chained in the backward pass. scratch: barrier_scratch(B, L) (the caller's, reused, so a
     step loop does not allocate)."""
-    d_rot, d_pos, spheres = scratch[:3]
-    link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
+    d_rot, d_pos, spheres = prepare_gradient(link_rot, link_pos, shapes, scratch)
     wp.launch(object_hand_barrier_gradient_kernel, dim=(link_rot.shape[0], object_points.shape[0]),
               device=link_rot.device,
               inputs=[link_rot, link_pos, spheres, object_points, shapes, hand_lo, hand_hi, d_hat, weight],
@@ -285,8 +288,8 @@ def launch_object_hand_barrier(link_rot, link_pos, object_points, shapes, hand_l
 def launch_self_collision_barrier(points, point_link, link_rot, link_pos, shapes, d_hat, weight, energy_out, scratch):
     """self_collision_barrier_kernel's energy into energy_out [B], its gradient as launch_object_hand_barrier's;
     scratch: barrier_scratch(B, L, Q)."""
-    d_rot, d_pos, spheres, d_points = scratch
-    link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres)
+    d_rot, d_pos, spheres = prepare_gradient(link_rot, link_pos, shapes, scratch)
+    d_points = scratch[3]
     wp.launch(self_collision_barrier_gradient_kernel, dim=points.shape, device=points.device,
               inputs=[points, point_link, link_rot, link_pos, spheres, shapes, d_hat, weight],
               outputs=[energy_out, d_rot, d_pos, d_points], record_tape=False)
@@ -301,12 +304,14 @@ def barrier_scratch(B: int, L: int, Q: int = 0, device=None) -> tuple:
     return bufs + ((wp.zeros((B, Q), dtype=wp.vec3, device=device),) if Q else ())
 
 
-def link_spheres(link_rot, link_pos, shapes, d_rot, d_pos, spheres):
-    """Zero the gradient buffers and fill the link spheres: what every launch_* does first."""
+def prepare_gradient(link_rot, link_pos, shapes, scratch) -> tuple:
+    """What every launch_* does first: zero the gradient buffers d_rot, d_pos and fill the link spheres; returns the
+    three (scratch: barrier_scratch's)."""
+    d_rot, d_pos, spheres = scratch[:3]
     d_rot.zero_()
     d_pos.zero_()
-    wp.launch(link_spheres_kernel, dim=link_rot.shape, device=link_rot.device, inputs=[link_rot, link_pos, shapes],
-              outputs=[spheres], record_tape=False)
+    link_spheres(link_rot, link_pos, shapes, spheres)
+    return d_rot, d_pos, spheres
 
 
 # ------------------------------------------------------------------------------------------------ joint limits

@@ -1,7 +1,8 @@
 """The hand's collision shapes as one Warp struct, and the one link-culled loop over them that every kernel uses.
 
 Shapes are sorted by link: the shapes of link l are shape_*[link_shape_start[l]:link_shape_start[l + 1]].
-A query point first skips whole links whose bounding sphere is out of reach, then single shapes whose bound
+A query point first skips whole links whose posed bounding sphere (link_spheres_kernel, once per launch) is out of
+reach, then single shapes whose bound
 sphere is, and only then evaluates a signed distance. Three kernels families read the loop's result:
 
     SHAPES_BARRIER  weight * barrier(sdf, reach)        summed (collision barriers: differentiable)
@@ -151,11 +152,10 @@ def hand_shape_distance_normal(shapes: HandShapes, s: int, p: wp.vec3, max_dist:
 
 
 @wp.func
-def near_link(x: wp.vec3, link_R: wp.mat33, link_t: wp.vec3, centre: wp.vec3, radius: float, margin: float) -> bool:
-    """Whether x lies within margin of a link's bounding sphere (radius < 0: the link has no shapes)."""
-    if radius < 0.0:
-        return False
-    return wp.length(x - (link_t + link_R * centre)) <= radius + margin
+def near_sphere(x: wp.vec3, sphere: wp.vec4, margin: float) -> bool:
+    """Whether x lies within margin of a posed link's bounding sphere (link_spheres_kernel: centre xyz, radius w;
+    -1e30 for a link without shapes)."""
+    return wp.length(x - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3] + margin
 
 
 @wp.func
@@ -223,6 +223,7 @@ def accumulate_hand_shapes(
     b: int,
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
     shapes: HandShapes,
     pair_row: int,
     mode: int,
@@ -232,16 +233,16 @@ def accumulate_hand_shapes(
     out: wp.array(dtype=float),
 ):
     """World point x against every shape of posed hand b: adds (SHAPES_BARRIER, SHAPES_LINEAR) or maxes
-    (SHAPES_DEPTH) into out[b] (module docstring). link_rot, link_pos [B, L]; reach is the barrier's d_hat, the
-    linear term's margin, or ignored for depths. pair_row >= 0 restricts the links to
+    (SHAPES_DEPTH) into out[b] (module docstring). link_rot, link_pos [B, L]; link_spheres [B, L] the posed links'
+    bounding spheres (link_spheres_kernel, off the tape); reach is the barrier's d_hat, the linear term's margin, or
+    ignored for depths. pair_row >= 0 restricts the links to
     shapes.link_pair_mask[pair_row, :] != 0
     (self-collision of a point on link pair_row); -1 takes every link."""
     row = wp.max(pair_row, 0)  # a valid row to read when every link is allowed
     margin = wp.where(mode == SHAPES_DEPTH, 0.0, reach)
     for link in range(shapes.link_bound_radius.shape[0]):
         allowed = pair_row < 0 or shapes.link_pair_mask[row, link] != 0
-        if allowed and near_link(x, link_rot[b, link], link_pos[b, link], shapes.link_bound_centre[link],
-                                 shapes.link_bound_radius[link], margin):
+        if allowed and near_sphere(x, link_spheres[b, link], margin):
             for s in range(shapes.link_shape_start[link], shapes.link_shape_start[link + 1]):
                 if mode == SHAPES_BARRIER:
                     e = posed_shape_barrier(x, link_rot[b, link], link_pos[b, link], shapes, s, reach)
@@ -263,6 +264,7 @@ def replay_accumulate_hand_shapes(
     b: int,
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
+    link_spheres: wp.array2d(dtype=wp.vec4),
     shapes: HandShapes,
     pair_row: int,
     mode: int,
@@ -366,8 +368,7 @@ def shapes_with_gradient(
     d_x = wp.vec3(0.0)
     for link in range(shapes.link_bound_radius.shape[0]):
         allowed = pair_row < 0 or shapes.link_pair_mask[row, link] != 0
-        sphere = link_spheres[b, link]
-        if allowed and wp.length(x - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3] + reach:
+        if allowed and near_sphere(x, link_spheres[b, link], reach):
             R = link_rot[b, link]
             t = link_pos[b, link]
             g = wp.vec3(0.0)
@@ -405,34 +406,16 @@ def link_spheres_kernel(
     spheres_out: wp.array2d(dtype=wp.vec4),
 ):
     """World bounding sphere (centre, radius; radius -1e30 for links without shapes) of every posed link [B, L], the
-    link cull of shapes_with_gradient. Launch dim (B, L), off the tape."""
+    link cull of accumulate_hand_shapes and shapes_with_gradient. Launch dim (B, L), off the tape."""
     b, link = wp.tid()
     c = link_pos[b, link] + link_rot[b, link] * shapes.link_bound_centre[link]
     r = shapes.link_bound_radius[link]
     spheres_out[b, link] = wp.vec4(c[0], c[1], c[2], wp.where(r < 0.0, -1.0e30, r))
 
 
-@wp.func
-def deepest_in_hand(
-    x: wp.vec3,
-    b: int,
-    link_rot: wp.array2d(dtype=wp.mat33),
-    link_pos: wp.array2d(dtype=wp.vec3),
-    link_spheres: wp.array2d(dtype=wp.vec4),
-    shapes: HandShapes,
-    pair_row: int,
-    # outputs
-    depth_out: wp.array(dtype=float),
-):
-    """accumulate_hand_shapes(..., SHAPES_DEPTH, ...) with the link cull read from link_spheres [B, L]
-    (link_spheres_kernel) instead of posing each link's bounding sphere per point: the same depths, maxed into
-    depth_out[b]."""
-    row = wp.max(pair_row, 0)
-    for link in range(shapes.link_bound_radius.shape[0]):
-        allowed = pair_row < 0 or shapes.link_pair_mask[row, link] != 0
-        sphere = link_spheres[b, link]
-        if allowed and wp.length(x - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3]:
-            for s in range(shapes.link_shape_start[link], shapes.link_shape_start[link + 1]):
-                depth = posed_shape_depth(x, link_rot[b, link], link_pos[b, link], shapes, s)
-                if depth > 0.0:
-                    wp.atomic_max(depth_out, b, depth)
+def link_spheres(link_rot, link_pos, shapes, out=None):
+    """The posed links' bounding spheres [B, L] (vec4) that every shape loop culls with; out: a buffer to fill."""
+    out = wp.empty(link_rot.shape, dtype=wp.vec4, device=link_rot.device) if out is None else out
+    wp.launch(link_spheres_kernel, dim=link_rot.shape, device=link_rot.device, inputs=[link_rot, link_pos, shapes],
+              outputs=[out], record_tape=False)
+    return out

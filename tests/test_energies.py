@@ -23,7 +23,7 @@ from warpgrasp.kernels import energies as ke  # noqa: E402
 from warpgrasp.kernels import geometry as kg  # noqa: E402
 from warpgrasp.kernels import matching as km  # noqa: E402
 from warpgrasp.kernels.hand_shapes import (HandShapes, grid_proves_outside, hand_box_kernel,  # noqa: E402
-                                          hand_shape_distance)
+                                          hand_shape_distance, link_spheres)
 from warpgrasp.kinematics import forward_kinematics, transform_samples  # noqa: E402
 from warpgrasp.rotations import matrix_to_r6, random_rotations  # noqa: E402
 from conftest import panda_urdf  # noqa: E402
@@ -82,7 +82,7 @@ def object_barrier(lr, lp, points, shapes, d_hat, w, e, boxes=True):
         wp.launch(hand_box_kernel, dim=n, device=DEV, inputs=[lr, lp, shapes, d_hat], outputs=[lo, hi],
                   record_tape=False)
     wp.launch(ke.object_hand_barrier_kernel, dim=(n, points.shape[0]), device=DEV,
-              inputs=[lr, lp, points, shapes, lo, hi, d_hat, w], outputs=[e])
+              inputs=[lr, lp, link_spheres(lr, lp, shapes), points, shapes, lo, hi, d_hat, w], outputs=[e])
 
 
 def run_with_grad(hand, pose_np, energy_fn):
@@ -508,8 +508,9 @@ def test_self_collision_barrier(hand):
     def energy_fn(p, lr, lp):
         z, _ = transform_samples(hand, lr, lp, "collision")
         e = zeros(B)
+        masked = shapes_with(hand, mask_w)
         wp.launch(ke.self_collision_barrier_kernel, dim=z.shape, device=DEV,
-                  inputs=[z, hand.collision_link, lr, lp, shapes_with(hand, mask_w), d_hat, w], outputs=[e])
+                  inputs=[z, hand.collision_link, lr, lp, link_spheres(lr, lp, masked), masked, d_hat, w], outputs=[e])
         energy_fn.saved = (z.numpy(), lr.numpy(), lp.numpy())
         return e
 
@@ -530,8 +531,9 @@ def test_self_collision_barrier(hand):
     e0 = zeros(B)
     lr, lp = forward_kinematics(hand, warp_pose(pose, False))
     z, _ = transform_samples(hand, lr, lp, "collision")
+    unmasked = shapes_with(hand, wp.zeros_like(mask_w))
     wp.launch(ke.self_collision_barrier_kernel, dim=z.shape, device=DEV,
-              inputs=[z, hand.collision_link, lr, lp, shapes_with(hand, wp.zeros_like(mask_w)), d_hat, w],
+              inputs=[z, hand.collision_link, lr, lp, link_spheres(lr, lp, unmasked), unmasked, d_hat, w],
               outputs=[e0])
     assert np.all(e0.numpy() == 0.0)
 
@@ -848,7 +850,8 @@ def _barrier_pair(hand, pose, what, points=None, d_hat=0.01, w=50.0):
                     launcher(lr, lp, points, hand.shapes, lo, hi, d_hat, w, e, ke.barrier_scratch(B_, L, device=DEV))
                 else:
                     wp.launch(kernel, dim=(B_, points.shape[0]), device=DEV,
-                              inputs=[lr, lp, points, hand.shapes, lo, hi, d_hat, w], outputs=[e])
+                              inputs=[lr, lp, link_spheres(lr, lp, hand.shapes), points, hand.shapes, lo, hi, d_hat,
+                                      w], outputs=[e])
             else:
                 z, _ = transform_samples(hand, lr, lp, "collision")
                 if fused:
@@ -856,7 +859,8 @@ def _barrier_pair(hand, pose, what, points=None, d_hat=0.01, w=50.0):
                                                      ke.barrier_scratch(B_, L, z.shape[1], DEV))
                 else:
                     wp.launch(ke.self_collision_barrier_kernel, dim=z.shape, device=DEV,
-                              inputs=[z, hand.collision_link, lr, lp, hand.shapes, d_hat, w], outputs=[e])
+                              inputs=[z, hand.collision_link, lr, lp, link_spheres(lr, lp, hand.shapes), hand.shapes,
+                                      d_hat, w], outputs=[e])
             return e
 
         res.append(run_with_grad(hand, pose, energy_fn))

@@ -15,7 +15,7 @@ from warpgrasp.errors import OptionsError
 from warpgrasp.gendex import FitOptions, fit_contact_map
 from warpgrasp.kernels import contact_map as ck
 from warpgrasp.kernels import matching
-from warpgrasp.kernels.hand_shapes import hand_box_kernel
+from warpgrasp.kernels.hand_shapes import hand_box_kernel, link_spheres
 from warpgrasp.kinematics import forward_kinematics, to_pose_array, transform_samples
 
 from conftest import random_poses
@@ -119,7 +119,8 @@ def test_object_penetration_hand_box_cull_keeps_the_energy(allegro_can):
     def energy(lo, hi):
         out = wp.zeros(B, dtype=float, device="cpu")
         wp.launch(ck.object_hand_penetration_kernel, dim=(B, pts.shape[0]), device="cpu",
-                  inputs=[link_rot, link_pos, pts, hand.shapes, lo, hi, margin, 1.0], outputs=[out])
+                  inputs=[link_rot, link_pos, link_spheres(link_rot, link_pos, hand.shapes), pts, hand.shapes, lo, hi,
+                          margin, 1.0], outputs=[out])
         return out.numpy()
 
     lo, hi = wp.zeros(B, dtype=wp.vec3, device="cpu"), wp.zeros(B, dtype=wp.vec3, device="cpu")
