@@ -1,9 +1,9 @@
-"""The hand's collision shapes as one Warp struct, and the one link-culled loop over them that every kernel uses.
+"""The hand's collision shapes as one Warp struct, and the link-culled loops over them that every kernel uses.
 
 Shapes are sorted by link: the shapes of link l are shape_*[link_shape_start[l]:link_shape_start[l + 1]].
 A query point first skips whole links whose posed bounding sphere (link_spheres_kernel, once per launch) is out of
 reach, then single shapes whose bound
-sphere is, and only then evaluates a signed distance. Three kernels families read the loop's result:
+sphere is, and only then evaluates a signed distance. accumulate_hand_shapes gives three kinds of value:
 
     SHAPES_BARRIER  weight * barrier(sdf, reach)        summed (collision barriers: differentiable)
     SHAPES_DEPTH    max(-sdf, 0)                        maxed  (final-check penetration depths)
