@@ -111,3 +111,23 @@ def test_inferred_pose_curls_the_distal_joints_when_closing(gym_shadow):
         i = names.index(f"robot0:{finger}J0")
         assert gym_shadow.closed_q[i] == pytest.approx(gym_shadow.dof_upper[i])
         assert gym_shadow.open_q[i] < 0.2 * gym_shadow.dof_upper[i]
+
+
+def test_inferred_pose_keeps_the_abduction_joints_centred(gym_shadow):
+    """The four J3 (finger abduction, +-0.35 rad about an axis near the approach axis) stay at mid-range when the
+    inferred hand closes, instead of swinging the fingers sideways from limit to limit; every flexion joint still
+    closes to a limit, and the thumb's base (2.1 rad of opposition) and the little finger's metacarpal still move."""
+    names = list(gym_shadow.dof_names)
+    for finger in ("FF", "MF", "RF", "LF"):
+        i = names.index(f"robot0:{finger}J3")
+        assert gym_shadow.open_q[i] == gym_shadow.closed_q[i] == pytest.approx(0.0, abs=1e-6)
+        j = names.index(f"robot0:{finger}J2")
+        assert min(abs(gym_shadow.closed_q[j] - gym_shadow.dof_lower[j]),
+                   abs(gym_shadow.closed_q[j] - gym_shadow.dof_upper[j])) < 1e-6
+    for name in ("robot0:THJ4", "robot0:LFJ4", "robot0:THJ3"):
+        i = names.index(name)
+        span = gym_shadow.dof_upper[i] - gym_shadow.dof_lower[i]
+        assert abs(gym_shadow.closed_q[i] - gym_shadow.open_q[i]) > 0.5 * span, name
+    from warpgrasp.seeds import spread_joints
+
+    assert set(np.asarray(names)[spread_joints(gym_shadow)]) >= {f"robot0:{f}J3" for f in ("FF", "MF", "RF", "LF")}

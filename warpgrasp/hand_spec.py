@@ -133,7 +133,7 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
     palm: lowest common ancestor of the fingertips (leaf links with a moving joint on their chain); approach:
     from the palm's geometry centre to the fingertip centroid at mid-range; closed: for each joint the limit
     that brings the fingertips' geometry centres nearest a point in front of the palm, open: the other limit
-    (pulled 10% into the range);
+    (pulled 10% into the range), except a finger's abduction joints (spreading_joints), open and closed at mid-range;
     contact links: every link with geometry below the palm, plus the palm.
     """
     from .hand_geometry import link_fk_numpy, shape_centres
@@ -171,7 +171,11 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
     extent = max(np.ptp(t[below_palm], axis=0).max(), 0.05)  # the fingers' reach, not the scene the hand sits in
     closed, opened = {}, {}
     target = palm_centre + 0.5 * extent * (R[palm] @ approach)
+    sideways = spreading_joints(desc, dof_names, lo, hi, R, palm, R[palm] @ approach)
     for i, jn in enumerate(dof_names):
+        if sideways[i]:  # a finger's abduction: closing does not swing it from limit to limit
+            closed[jn] = opened[jn] = float(mid[i])
+            continue
         scores = []
         for v in (lo[i], hi[i]):
             q = mid.copy()
@@ -191,6 +195,34 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
         palm_offset=(0.02, float(0.02 + 0.6 * extent)), open_pose=opened, closed_pose=closed,
         contact_links=contact, name=desc.name,
     )
+
+
+# A finger's abduction joint, as infer_spec tells it from the kinematics alone (a joint below the palm):
+SPREAD_AXIS_COS = 0.45  # its axis within ~63 deg of the palm's approach axis (flexion axes lie across it)
+SPREAD_MAX_RANGE = 1.0  # rad: a small range ...
+SPREAD_SYMMETRY = 0.1  # ... centred on zero within this share of it (a thumb's opposition swings farther)
+
+
+def spreading_joints(desc, dof_names, lo, hi, R, palm, approach_world) -> np.ndarray:
+    """bool [dof]: the joints below the palm that turn about an axis near the approach axis over a small range
+    centred on zero (measured on gymnasium-robotics' Shadow MJCF: its four J3 abduction joints score |cos| 0.53-0.68
+    with +-0.35 rad, every flexion joint <= 0.20; the thumb's base (0.64) spans 2.1 rad, the little finger's
+    metacarpal (0.69) 0 .. 0.79 rad). R: link rotations at mid-range; approach_world: unit [3]."""
+    parent = desc.link_parent
+    by_name = {j.name: j for j in desc.joints}
+    out = np.zeros(len(dof_names), dtype=bool)
+    for i, name in enumerate(dof_names):
+        j = by_name.get(name)
+        if j is None or j.kind != "revolute" or not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
+            continue
+        k, below = j.child, False
+        while k >= 0 and not below:
+            below, k = k == palm, parent[k]
+        span = hi[i] - lo[i]
+        axis = R[j.parent] @ j.origin[:3, :3] @ np.asarray(j.axis, dtype=np.float64)
+        out[i] = (below and j.child != palm and abs(axis @ approach_world) >= SPREAD_AXIS_COS * np.linalg.norm(axis)
+                  and 0 < span <= SPREAD_MAX_RANGE and abs(lo[i] + hi[i]) <= SPREAD_SYMMETRY * span)
+    return out
 
 
 def find_spec_file(description_path: str) -> str | None:
