@@ -174,3 +174,28 @@ def per_hand(rows: list, keys: list) -> list:
 
     hands = dict.fromkeys(r["hand"] for r in rows)
     return [total(h, [r for r in rows if r["hand"] == h]) for h in hands] + [total("ALL", rows)]
+
+
+def kernel_timer():
+    """Wrap warp.launch: (totals, counts) filled by every launch until restore() is called."""
+    import collections
+    import time
+
+    import warp as wp
+
+    totals, counts, launch = collections.defaultdict(float), collections.Counter(), wp.launch
+
+    def timed(kernel, *args, **kwargs):
+        t = time.perf_counter()
+        out = launch(kernel, *args, **kwargs)
+        wp.synchronize()
+        key = kernel.key + (" (backward)" if kwargs.get("adjoint") else "")
+        totals[key] += time.perf_counter() - t
+        counts[key] += 1
+        return out
+
+    def restore():
+        wp.launch = launch
+
+    wp.launch = timed
+    return totals, counts, restore

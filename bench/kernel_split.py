@@ -22,29 +22,7 @@ import traceback
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import machine, markdown, quiet_hand, quiet_object, save  # noqa: E402
-
-
-def kernel_timer():
-    """Wrap warp.launch: (totals, counts) filled by every launch until restore() is called."""
-    import warp as wp
-
-    totals, counts, launch = collections.defaultdict(float), collections.Counter(), wp.launch
-
-    def timed(kernel, *args, **kwargs):
-        t = time.perf_counter()
-        out = launch(kernel, *args, **kwargs)
-        wp.synchronize()
-        key = kernel.key + (" (backward)" if kwargs.get("adjoint") else "")
-        totals[key] += time.perf_counter() - t
-        counts[key] += 1
-        return out
-
-    def restore():
-        wp.launch = launch
-
-    wp.launch = timed
-    return totals, counts, restore
+from common import kernel_timer, machine, markdown, quiet_hand, quiet_object, save  # noqa: E402
 
 
 def check_timer():

@@ -19,7 +19,7 @@ import warnings
 
 import numpy as np
 
-from common import machine, markdown, object_path, save
+from common import kernel_timer, machine, markdown, object_path, save
 
 
 
@@ -113,30 +113,15 @@ def run(device, hand_name, object_name, batches, fields=("off", "on"), threads=(
 def profile(hand, obj, B, opt, seed):
     """Seconds per kernel (forward launches and tape backward) of one plan of B grasps, each launch synchronised
     (so the total is larger than an unprofiled plan's)."""
-    import warp as wp
-
     import warpgrasp as wg
 
-    totals = collections.defaultdict(float)
-    counts = collections.Counter()
-    launch = wp.launch
-
-    def timed(kernel, *args, **kwargs):
-        t = time.perf_counter()
-        out = launch(kernel, *args, **kwargs)
-        wp.synchronize()
-        key = kernel.key + (" (backward)" if kwargs.get("adjoint") else "")
-        totals[key] += time.perf_counter() - t
-        counts[key] += 1
-        return out
-
-    wp.launch = timed  # every module calls warp.launch through the warp module
+    totals, counts, restore = kernel_timer()  # every module calls warp.launch through the warp module
     try:
         t = time.perf_counter()
         wg.plan(hand, obj, B, seed=seed, options=opt.replace(cuda_graph=False))  # no sync inside a capture
         wall = time.perf_counter() - t
     finally:
-        wp.launch = launch
+        restore()
     total = sum(totals.values())
     return {"batch": B, "wall_s": wall, "in_launches_s": total,
             "kernels": [{"kernel": k, "seconds": v, "share": v / total, "launches": counts[k]}

@@ -21,8 +21,8 @@ finite when a hand point sits exactly on o (d = 0); C(d = 0) = 0.999 instead of 
 import numpy as np
 import warp as wp
 
-from .energies import prepare_gradient, record_chain_rule
-from .hand_shapes import SHAPES_LINEAR, HandShapes, accumulate_hand_shapes, in_box, shapes_with_gradient
+from .energies import launch_object_hand
+from .hand_shapes import SHAPES_LINEAR, HandShapes, accumulate_hand_shapes, in_box
 
 CONTACT_DIST_EPS = wp.constant(1.0e-16)  # m^2, inside |h - o|: d >= 1e-8 m
 CONTACT_SQRT_EPS = wp.constant(1.0e-12)  # m, inside sqrt(D)
@@ -293,41 +293,12 @@ def object_hand_penetration_kernel(
                                energy_out)
 
 
-@wp.kernel(enable_backward=False)
-def object_hand_penetration_gradient_kernel(
-    link_rot: wp.array2d(dtype=wp.mat33),
-    link_pos: wp.array2d(dtype=wp.vec3),
-    link_spheres: wp.array2d(dtype=wp.vec4),
-    object_points: wp.array(dtype=wp.vec3),
-    shapes: HandShapes,
-    hand_lo: wp.array(dtype=wp.vec3),
-    hand_hi: wp.array(dtype=wp.vec3),
-    margin: float,
-    weight: float,
-    # outputs
-    energy_out: wp.array(dtype=float),
-    d_rot_out: wp.array2d(dtype=wp.mat33),
-    d_pos_out: wp.array2d(dtype=wp.vec3),
-):
-    """object_hand_penetration_kernel's energy, plus dE/d link_rot, dE/d link_pos [B, L] added into d_rot_out,
-    d_pos_out (zero them first). Launch dim (B, N), off the tape."""
-    b, i = wp.tid()
-    x = object_points[i]
-    if in_box(x, hand_lo[b], hand_hi[b]):
-        shapes_with_gradient(x, b, link_rot, link_pos, link_spheres, shapes, -1, SHAPES_LINEAR, margin, weight,
-                             energy_out, d_rot_out, d_pos_out)
-
-
 def launch_object_hand_penetration(link_rot, link_pos, object_points, shapes, hand_lo, hand_hi, margin, weight,
                                    energy_out, scratch):
-    """object_hand_penetration_kernel's energy into energy_out [B], its gradient written in the same pass and chained
-    on the active tape (as kernels.energies.launch_object_hand_barrier; scratch: energies.barrier_scratch(B, L))."""
-    d_rot, d_pos, spheres = prepare_gradient(link_rot, link_pos, shapes, scratch)
-    wp.launch(object_hand_penetration_gradient_kernel, dim=(link_rot.shape[0], object_points.shape[0]),
-              device=link_rot.device,
-              inputs=[link_rot, link_pos, spheres, object_points, shapes, hand_lo, hand_hi, margin, weight],
-              outputs=[energy_out, d_rot, d_pos], record_tape=False)
-    record_chain_rule(energy_out, [(link_rot, d_rot), (link_pos, d_pos)])
+    """object_hand_penetration_kernel's energy and gradient in one pass (energies.launch_object_hand,
+    SHAPES_LINEAR; scratch: energies.barrier_scratch(B, L))."""
+    launch_object_hand(SHAPES_LINEAR, link_rot, link_pos, object_points, shapes, hand_lo, hand_hi, margin, weight,
+                       energy_out, scratch)
 
 
 @wp.kernel

@@ -170,7 +170,7 @@ def self_collision_barrier_kernel(
                            energy_out)
 
 
-# ----------------------------------------------------- the two shape barriers with their gradient in one pass
+# ------------------------------------------- the shape barriers (and E_pen's object part) with their gradient
 # The taped kernels above differentiate the link-culled loop by replaying it in the backward pass (about twice the
 # forward's cost). These compute the same energy and write its gradient in the same pass; launch_* below records a
 # backward step that only scales that gradient by the energy's adjoint. Same energies; the gradient's terms are
@@ -178,7 +178,7 @@ def self_collision_barrier_kernel(
 
 
 @wp.kernel(enable_backward=False)
-def object_hand_barrier_gradient_kernel(
+def object_hand_gradient_kernel(
     link_rot: wp.array2d(dtype=wp.mat33),
     link_pos: wp.array2d(dtype=wp.vec3),
     link_spheres: wp.array2d(dtype=wp.vec4),
@@ -186,20 +186,23 @@ def object_hand_barrier_gradient_kernel(
     shapes: HandShapes,
     hand_lo: wp.array(dtype=wp.vec3),
     hand_hi: wp.array(dtype=wp.vec3),
-    d_hat: float,
+    mode: int,
+    reach: float,
     weight: float,
     # outputs
     energy_out: wp.array(dtype=float),
     d_rot_out: wp.array2d(dtype=wp.mat33),
     d_pos_out: wp.array2d(dtype=wp.vec3),
 ):
-    """object_hand_barrier_kernel's energy, plus dE/d link_rot, dE/d link_pos [B, L] added into d_rot_out,
-    d_pos_out (zero them first). Launch dim (B, N), off the tape."""
+    """Object points against the hand's shapes with the gradient: object_hand_barrier_kernel's energy (mode
+    SHAPES_BARRIER, reach d_hat) or contact_map.object_hand_penetration_kernel's (SHAPES_LINEAR, reach the margin),
+    plus dE/d link_rot, dE/d link_pos [B, L] added into d_rot_out, d_pos_out (zero them first). Launch dim (B, N),
+    off the tape."""
     b, i = wp.tid()
     x = object_points[i]
     if in_box(x, hand_lo[b], hand_hi[b]):
-        shapes_with_gradient(x, b, link_rot, link_pos, link_spheres, shapes, -1, SHAPES_BARRIER, d_hat, weight,
-                             energy_out, d_rot_out, d_pos_out)
+        shapes_with_gradient(x, b, link_rot, link_pos, link_spheres, shapes, -1, mode, reach, weight, energy_out,
+                             d_rot_out, d_pos_out)
 
 
 @wp.kernel(enable_backward=False)
@@ -272,17 +275,23 @@ def record_chain_rule(energy_out, pairs):
     tape.record_func(backward, arrays=[x for x, _ in pairs])
 
 
-def launch_object_hand_barrier(link_rot, link_pos, object_points, shapes, hand_lo, hand_hi, d_hat, weight,
-                               energy_out, scratch):
-    """object_hand_barrier_kernel's energy into energy_out [B], its gradient through the active tape: computed
-    here in one pass, chained in the backward pass. scratch: barrier_scratch(B, L) (the caller's, reused, so a
-    step loop does not allocate)."""
+def launch_object_hand(mode, link_rot, link_pos, object_points, shapes, hand_lo, hand_hi, reach, weight, energy_out,
+                       scratch):
+    """object_hand_gradient_kernel's energy (mode SHAPES_BARRIER or SHAPES_LINEAR) into energy_out [B], its gradient
+    through the active tape: computed here in one pass, chained in the backward pass. scratch: barrier_scratch(B, L)
+    (the caller's, reused, so a step loop does not allocate)."""
     d_rot, d_pos, spheres = prepare_gradient(link_rot, link_pos, shapes, scratch)
-    wp.launch(object_hand_barrier_gradient_kernel, dim=(link_rot.shape[0], object_points.shape[0]),
-              device=link_rot.device,
-              inputs=[link_rot, link_pos, spheres, object_points, shapes, hand_lo, hand_hi, d_hat, weight],
+    wp.launch(object_hand_gradient_kernel, dim=(link_rot.shape[0], object_points.shape[0]), device=link_rot.device,
+              inputs=[link_rot, link_pos, spheres, object_points, shapes, hand_lo, hand_hi, mode, reach, weight],
               outputs=[energy_out, d_rot, d_pos], record_tape=False)
     record_chain_rule(energy_out, [(link_rot, d_rot), (link_pos, d_pos)])
+
+
+def launch_object_hand_barrier(link_rot, link_pos, object_points, shapes, hand_lo, hand_hi, d_hat, weight,
+                               energy_out, scratch):
+    """object_hand_barrier_kernel's energy and gradient in one pass (launch_object_hand, SHAPES_BARRIER)."""
+    launch_object_hand(SHAPES_BARRIER, link_rot, link_pos, object_points, shapes, hand_lo, hand_hi, d_hat, weight,
+                       energy_out, scratch)
 
 
 def launch_self_collision_barrier(points, point_link, link_rot, link_pos, shapes, d_hat, weight, energy_out, scratch):
