@@ -22,7 +22,7 @@ from warpgrasp.kernels import contact_map as ck  # noqa: E402
 from warpgrasp.kernels import energies as ke  # noqa: E402
 from warpgrasp.kernels import geometry as kg  # noqa: E402
 from warpgrasp.kernels import matching as km  # noqa: E402
-from warpgrasp.kernels.hand_shapes import (HandShapes, grid_proves_outside, hand_box_kernel,  # noqa: E402
+from warpgrasp.kernels.hand_shapes import (HandShapes, grid_proves_outside, hand_box_kernel, mesh_closest_point,  # noqa: E402
                                           hand_shape_distance, link_spheres)
 from warpgrasp.kinematics import forward_kinematics, transform_samples  # noqa: E402
 from warpgrasp.rotations import matrix_to_r6, random_rotations  # noqa: E402
@@ -675,12 +675,58 @@ def _proves_outside_kernel(shapes: HandShapes, s: int, points: wp.array(dtype=wp
     out[i] = wp.where(grid_proves_outside(shapes, s, points[i]), 1, 0)
 
 
+@wp.kernel
+def _mesh_sides_kernel(mesh: wp.uint64, closed: int, points: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec4)):
+    i = wp.tid()
+    out[i] = mesh_closest_point(mesh, points[i], 1.0, closed)
+
+
+@pytest.mark.skipif(not os.path.isfile(PANDA_URDF), reason="pybullet_data panda not installed")
+def test_closed_mesh_side_by_parity_equals_the_winding_number():
+    """A closed hand mesh takes its side from ray parity (half the cost of the winding number): on every closed
+    Panda mesh, at points inside, outside and within 0.5 mm of the surface, parity and winding number give the same
+    closest point and side, and the side agrees with trimesh's containment away from the surface."""
+    import trimesh
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        panda = warpgrasp.load_hand(PANDA_URDF, device=DEV)
+    proof = panda.shapes.shape_grid_proof.numpy()
+    ids = panda.shapes.shape_mesh.numpy()
+    rng = np.random.default_rng(3)
+    tested = 0
+    for s, sh in enumerate(panda.description.shapes):
+        if sh.kind != "mesh" or not proof[s]:
+            continue
+        m = trimesh.Trimesh(sh.vertices, sh.faces, process=True)
+        near, face = trimesh.sample.sample_surface(m, 400, seed=s)
+        near = near + rng.normal(scale=0.0005, size=near.shape)
+        box = rng.uniform(m.bounds[0] - 0.01, m.bounds[1] + 0.01, size=(400, 3))
+        pts = np.concatenate([near, box]).astype(np.float32)
+        res = []
+        for closed in (1, 0):
+            out = wp.zeros(len(pts), dtype=wp.vec4, device=DEV)
+            wp.launch(_mesh_sides_kernel, dim=len(pts), device=DEV,
+                      inputs=[wp.uint64(int(ids[s])), closed, wp.array(pts, dtype=wp.vec3, device=DEV)], outputs=[out])
+            res.append(out.numpy())
+        parity, winding = res
+        np.testing.assert_array_equal(parity[:, 3], winding[:, 3])
+        np.testing.assert_allclose(parity[:, :3], winding[:, :3], atol=1e-6)
+        dist = np.linalg.norm(pts - parity[:, :3], axis=1)
+        clear = dist > 1e-3
+        inside = m.contains(pts[clear])
+        np.testing.assert_array_equal(parity[clear, 3] < 0, inside)
+        assert inside.any() and (~inside).any()
+        tested += 1
+    assert tested >= 5
+
+
 @pytest.mark.skipif(not os.path.isfile(PANDA_URDF), reason="pybullet_data panda not installed")
 def test_mesh_grids_keep_check_depths_exact():
     """The checks' depths skip a mesh query only where the shape's grid proves the point outside (grid value >
     h sqrt(3) on a closed mesh): every point it skips lies outside the mesh by trimesh, it skips most points of the grid more than
     2 h sqrt(3) off the surface, never an open mesh's, and the planner's penetration and self-penetration depths are the same
-    bit for bit with grids and without (exact BVH queries only)."""
+    bit for bit with grids (closed meshes' sides by ray parity) and without (exact BVH queries, winding-number sides)."""
     import trimesh
 
     from warpgrasp.checks import measure
