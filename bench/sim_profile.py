@@ -37,6 +37,7 @@ VARIANTS = {
     "iterations 20, ls 20": dict(iterations=20, ls_iterations=20),
     "noslip off": dict(noslip_iterations=0),
     "8 parts": dict(decomposition_max_parts=8),
+    "maxhullvert 32": dict(maxhullvert=32),
     "pyramidal cone": dict(cone="pyramidal"),
 }
 
