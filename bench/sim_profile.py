@@ -202,22 +202,27 @@ def main(argv=None) -> int:
             save(name, dev, out)
         if dev.startswith("cuda") and args.profile_steps > 0:
             W = max(r["worlds"] for r in out["rates"] if r["variant"] == variant and "error" not in r)
-            totals, counts = kernel_split(scene, st, W, args.profile_steps)
-            whole = sum(totals.values())
-            cats = collections.defaultdict(float)
-            for k, v in totals.items():
-                cats[category(k)] += v
-            top = sorted(totals.items(), key=lambda kv: -kv[1])[:25]
-            out["kernels"].append({"variant": variant, "worlds": W, "steps": args.profile_steps,
-                                   "kernel_seconds": whole,
-                                   "categories": {c: v / whole for c, v in cats.items()},
-                                   "top": [{"kernel": k, "share": v / whole, "ms_per_step": 1e3 * v / args.profile_steps,
-                                            "launches_per_step": counts[k] / args.profile_steps} for k, v in top]})
-            print(f"  {variant} kernel split at W={W}: " +
-                  ", ".join(f"{c} {100 * v / whole:.0f}%" for c, v in sorted(cats.items(), key=lambda kv: -kv[1])),
-                  file=sys.stderr)
-            for k, v in top[:8]:
-                print(f"    {100 * v / whole:5.1f}%  {k}", file=sys.stderr)
+            try:
+                totals, counts = kernel_split(scene, st, W, args.profile_steps)
+            except Exception as e:  # noqa: BLE001 -- a profiler failure keeps the rates measured above
+                print(f"  {variant} kernel split failed: {type(e).__name__}: {e}", file=sys.stderr)
+                totals = {}
+            if totals:
+                whole = sum(totals.values())
+                cats = collections.defaultdict(float)
+                for k, v in totals.items():
+                    cats[category(k)] += v
+                top = sorted(totals.items(), key=lambda kv: -kv[1])[:25]
+                out["kernels"].append({"variant": variant, "worlds": W, "steps": args.profile_steps,
+                                       "kernel_seconds": whole,
+                                       "categories": {c: v / whole for c, v in cats.items()},
+                                       "top": [{"kernel": k, "share": v / whole, "ms_per_step": 1e3 * v / args.profile_steps,
+                                                "launches_per_step": counts[k] / args.profile_steps} for k, v in top]})
+                print(f"  {variant} kernel split at W={W}: " +
+                      ", ".join(f"{c} {100 * v / whole:.0f}%" for c, v in sorted(cats.items(), key=lambda kv: -kv[1])),
+                      file=sys.stderr)
+                for k, v in top[:8]:
+                    print(f"    {100 * v / whole:5.1f}%  {k}", file=sys.stderr)
         if args.queue_worlds > 0:
             q = queue_run(hand, obj, grasps, dev, opt.replace(warp_schedule="queue", steady_exit=True,
                                                             worlds=args.queue_worlds))
