@@ -257,6 +257,8 @@ def cpu_levers(opt) -> dict:
             "steady exit": dict(steady_exit=True),
             "full windows (steady exit off)": dict(steady_exit=False),
             "steady exit, noslip off": dict(steady_exit=True, noslip_iterations=0),
+            f"steady time {opt.steady_time / 2:g} s": dict(steady_exit=True, steady_time=opt.steady_time / 2),
+            f"steady time {opt.steady_time / 4:g} s": dict(steady_exit=True, steady_time=opt.steady_time / 4),
             f"steady exit, push_time {opt.push_time / 2:g} s": dict(steady_exit=True, push_time=opt.push_time / 2),
             "check every 0.2 s (DGB's interval)": dict(check_interval=0.2),
             f"push_time {opt.push_time / 2:g} s + check 0.2 s": dict(push_time=opt.push_time / 2, check_interval=0.2),
