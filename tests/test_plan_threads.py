@@ -51,6 +51,29 @@ def test_descend_and_evaluate_split_over_threads(models):
     assert not np.array_equal(a, seeds)  # the search moved the poses
 
 
+def test_checks_split_over_threads(models):
+    """measure() and object_penetration_mm() run their chunks in worker threads on CPU: every field is the same bit
+    for bit with one thread and with two, on poses some of which penetrate."""
+    from warpgrasp.checks import check_chunks, measure, object_penetration_mm
+
+    hand, obj = models
+    rng = np.random.default_rng(4)
+    seeds = wg.planner.collision_free_seeds(hand, obj, 2 * search.MIN_GRASPS_PER_THREAD + 7, rng, SHORT)
+    pose = seeds.copy()
+    pose[::2, :3] *= 0.6  # every other wrist pulled toward the object: into it
+    calls = []
+    assert len(check_chunks(lambda a, b: calls.append(threading.current_thread().name) or (a, b), hand,
+                            SHORT.replace(threads=2), len(pose))) == 2
+    assert any(name.startswith("warpgrasp-check") for name in calls)
+    one = measure(hand, obj, pose, SHORT.replace(threads=1))
+    two = measure(hand, obj, pose, SHORT.replace(threads=2))
+    assert np.sum(one["penetration_mm"] > 0) >= 3
+    for key in one:
+        np.testing.assert_array_equal(one[key], two[key])
+    np.testing.assert_array_equal(object_penetration_mm(hand, obj, pose, SHORT.replace(threads=1)),
+                                  object_penetration_mm(hand, obj, pose, SHORT.replace(threads=2)))
+
+
 def test_tape_is_per_thread_after_threads_ran(models):
     """After a threaded run, a tape opened in one thread records nothing of another thread's launches."""
     hand, obj = models

@@ -7,6 +7,8 @@ grasps with the thresholds they were given.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import warp as wp
 
@@ -16,7 +18,7 @@ from .kernels import checks as check_kernels
 from .kernels import wrench as wrench_kernels
 from .kinematics import check_pose, forward_kinematics, to_pose_array, transform_samples
 from .pregrasp import pregrasp_poses, squeeze_poses
-from .search import PLAN_TERMS, chunk_size, chunks, evaluate, search_field
+from .search import PLAN_TERMS, _ranges, evaluate, search_field, worker_threads
 from .squeeze_force import squeeze_targets
 from .types import HandModel, ObjectModel
 
@@ -75,8 +77,10 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
     com = np.asarray(obj.center_of_mass, dtype=np.float64)
     length = max(0.5 * obj.extent, 0.01)
     field = proof_field(obj, opt) if depths else None
-    for a, b in chunks(len(pose), chunk_size(hand, opt)):
+
+    def one(a, b):
         B = b - a
+        res = {}
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
         dense, _ = transform_samples(hand, link_rot, link_pos, "check")
         surf, _ = transform_samples(hand, link_rot, link_pos, "surface")
@@ -92,16 +96,21 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
                                                com, opt.push_force, length, opt.friction, opt.torsional_friction,
                                                opt.wrench_sweeps, residual, violation)
         touching = samples.numpy() > 0
-        out["opposition"].append(opposition(normal_sum.numpy()))
+        res["opposition"] = opposition(normal_sum.numpy())
         nan = np.full(B, np.nan)
-        out["penetration_mm"].append(1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()) if depths else nan)
-        out["self_penetration_mm"].append(1e3 * depth_s.numpy() if depths else nan)
-        out["contact_count"].append(touching.sum(axis=1))
+        res["penetration_mm"] = 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()) if depths else nan
+        res["self_penetration_mm"] = 1e3 * depth_s.numpy() if depths else nan
+        res["contact_count"] = touching.sum(axis=1)
         fingers = touching.astype(np.int64) @ finger_of > 0  # [B, F]
-        out["contact_fingers"].append(fingers.sum(axis=1))
-        out["touching_fingers"].append(fingers.astype(np.int64) @ (1 << np.arange(fingers.shape[1], dtype=np.int64)))
-        out["hand_fingers"].append(np.full(B, hand.finger_count))
-        out["wrench_resistance"].append(wrench_score(residual.numpy(), violation.numpy()))
+        res["contact_fingers"] = fingers.sum(axis=1)
+        res["touching_fingers"] = fingers.astype(np.int64) @ (1 << np.arange(fingers.shape[1], dtype=np.int64))
+        res["hand_fingers"] = np.full(B, hand.finger_count)
+        res["wrench_resistance"] = wrench_score(residual.numpy(), violation.numpy())
+        return res
+
+    for res in check_chunks(one, hand, opt, len(pose)):
+        for k in keys:
+            out[k].append(res[k])
     if not out["opposition"]:
         return {k: np.zeros(0, dtype=np.int64 if k in ints else np.float64) for k in out}
     return {k: np.concatenate(v).astype(np.int64 if k in ints else np.float64) for k, v in out.items()}
@@ -112,15 +121,39 @@ def object_penetration_mm(hand: HandModel, obj: ObjectModel, pose: np.ndarray, o
     read nothing else (seed filter, approach check): no self-penetration, contact or wrench launches."""
     d = hand.device
     field = proof_field(obj, opt)
-    out = []
-    for a, b in chunks(len(pose), chunk_size(hand, opt)):
+
+    def one(a, b):
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
         dense, _ = transform_samples(hand, link_rot, link_pos, "check")
         depth_h, depth_o = (wp.zeros(b - a, dtype=float, device=d) for _ in range(2))
         check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
                                          float(2.0 * obj.extent), depth_h, depth_o, field=field)
-        out.append(1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()))
+        return 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy())
+
+    out = check_chunks(one, hand, opt, len(pose))
     return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
+
+
+def check_chunks(fn, hand: HandModel, opt, total: int) -> list:
+    """[fn(a, b) for the chunks (a, b) of range(total)], in chunk order: chunks within the memory budget
+    (chunk_size) and, on a CPU device, split over the search's worker threads (search.worker_threads, at least
+    MIN_GRASPS_PER_THREAD poses each; Warp releases the GIL inside a CPU launch). A pose's result does not depend
+    on its chunk, so the checks are the same for any thread count."""
+    n_threads = worker_threads(hand.device, opt)
+    ranges = _ranges(hand, opt, PLAN_TERMS, total, n_threads)
+    if n_threads <= 1 or len(ranges) <= 1:
+        return [fn(a, b) for a, b in ranges]
+    _load_check_kernels(hand.device)
+    with ThreadPoolExecutor(max_workers=min(n_threads, len(ranges)), thread_name_prefix="warpgrasp-check") as pool:
+        return list(pool.map(lambda r: fn(*r), ranges))
+
+
+def _load_check_kernels(device) -> None:
+    """Load the check's kernel modules before the workers start (Warp does not lock a module's first load)."""
+    from .kernels import hand_shapes, kinematics
+
+    for module in (kinematics, check_kernels, wrench_kernels, hand_shapes):
+        wp.load_module(module, device=device)
 
 
 def wrench_score(residual: np.ndarray, violation: np.ndarray) -> np.ndarray:
