@@ -131,6 +131,35 @@ def test_squeeze_and_pregrasp_move_the_right_way():
     np.testing.assert_allclose(first[:, :9], g.pose[:, :9])
 
 
+def test_choose_pregrasps_equals_trying_every_candidate_on_every_grasp():
+    """choose_pregrasps tries the next pre-grasp candidate only on the grasps whose approach still penetrates; the
+    result equals the rule applied with every candidate measured on every grasp."""
+    from warpgrasp.checks import PREGRASP_CANDIDATES, approach_check, choose_pregrasps
+
+    hand, obj = _load("barrett", "can")
+    opt = wg.PlanOptions(max_approach_penetration_mm=0.5)
+    rng = np.random.default_rng(2)
+    pose = wg.planner.collision_free_seeds(hand, obj, 24, rng, opt)
+    pose[::2, :3] *= 0.8  # half of the wrists closer: those approaches penetrate
+    pose[::2, 9:] = hand.closed_q
+    best, best_pen = None, None
+    for backoff, open_fraction in PREGRASP_CANDIDATES:
+        o = opt.replace(**{k: v for k, v in (("pregrasp_backoff", backoff),
+                                             ("pregrasp_open_fraction", open_fraction)) if v is not None})
+        pre = pregrasp_poses(hand, pose, o)
+        pen = approach_check(hand, obj, pose, pre, opt)
+        if best is None:
+            best, best_pen = pre, pen
+            continue
+        better = (best_pen > opt.max_approach_penetration_mm) & (pen < best_pen)
+        best[better], best_pen[better] = pre[better], pen[better]
+    got, got_pen = choose_pregrasps(hand, obj, pose, opt)
+    assert 0 < np.sum(got_pen > 0) < len(pose)
+    assert np.any(np.abs(got[:, :3] - pose[:, :3]).sum(axis=1) > 0.01)  # some grasps took a backed-off candidate
+    np.testing.assert_array_equal(got, best)
+    np.testing.assert_array_equal(got_pen, best_pen)
+
+
 def test_zero_grasps_and_bad_options():
     hand, obj = _load("parallel_jaw", "cube")
     assert len(wg.plan(hand, obj, 0)) == 0

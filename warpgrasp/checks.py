@@ -308,13 +308,15 @@ def choose_pregrasps(hand: HandModel, obj: ObjectModel, pose: np.ndarray, option
     for backoff, open_fraction in PREGRASP_CANDIDATES:
         o = options.replace(**{k: v for k, v in (("pregrasp_backoff", backoff),
                                                  ("pregrasp_open_fraction", open_fraction)) if v is not None})
-        pre = pregrasp_poses(hand, pose, o)
-        pen = approach_check(hand, obj, pose, pre, options)
         if best is None:
-            best, best_pen = pre, pen
-        else:
-            better = (best_pen > options.max_approach_penetration_mm) & (pen < best_pen)
-            best[better], best_pen[better] = pre[better], pen[better]
+            best = pregrasp_poses(hand, pose, o)
+            best_pen = approach_check(hand, obj, pose, best, options)
+        else:  # only the grasps whose approach still penetrates try the next candidate
+            rows = np.flatnonzero(best_pen > options.max_approach_penetration_mm)
+            pre = pregrasp_poses(hand, pose[rows], o)
+            pen = approach_check(hand, obj, pose[rows], pre, options)
+            better = pen < best_pen[rows]
+            best[rows[better]], best_pen[rows[better]] = pre[better], pen[better]
         if np.all(best_pen <= options.max_approach_penetration_mm):
             break
     return best, best_pen
