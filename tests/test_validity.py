@@ -144,8 +144,9 @@ def test_a_planned_jaw_grasp_is_judged_by_the_wrench_test():
 
 
 def test_measure_without_depths_keeps_the_contacts():
-    """measure(depths=False), as the squeeze refinement's scan calls it: the same contacts and wrench scores as
-    with the penetration queries, and NaN penetrations (never a made-up 0)."""
+    """measure(depths=False), as the squeeze refinement's scan calls it: the same contacts as with the penetration
+    queries, and NaN penetrations and wrench scores (never a made-up 0); measure(contacts=False), as depenetration
+    calls it: the same depths, NaN / -1 contact fields."""
     from warpgrasp.checks import measure
 
     with warnings.catch_warnings():
@@ -156,7 +157,14 @@ def test_measure_without_depths_keeps_the_contacts():
     pose = np.array([[0.0, 0.0, -0.1034, 1, 0, 0, 0, 1, 0, x] for x in q])
     opt = wg.PlanOptions()
     full, fast = measure(hand, cube, pose, opt), measure(hand, cube, pose, opt, depths=False)
-    for k in ("contact_count", "contact_fingers", "touching_fingers", "opposition", "wrench_resistance"):
+    for k in ("contact_count", "contact_fingers", "touching_fingers", "opposition"):
         np.testing.assert_array_equal(full[k], fast[k], err_msg=k)
-    assert np.all(np.isnan(fast["penetration_mm"])) and np.all(np.isnan(fast["self_penetration_mm"]))
+    for k in ("penetration_mm", "self_penetration_mm", "wrench_resistance"):
+        assert np.all(np.isnan(fast[k])), k
+    depths = measure(hand, cube, pose, opt, contacts=False)
+    for k in ("penetration_mm", "self_penetration_mm"):
+        np.testing.assert_array_equal(full[k], depths[k], err_msg=k)
+    assert np.all(np.isnan(depths["opposition"])) and np.all(np.isnan(depths["wrench_resistance"]))
+    assert np.all(depths["contact_count"] == -1) and np.all(depths["touching_fingers"] == -1)
+    assert full["wrench_resistance"][0] > 0.5 and full["contact_count"][0] == 2
     assert full["penetration_mm"][2] > 10.0 and full["penetration_mm"][1] == 0.0

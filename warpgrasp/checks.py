@@ -51,10 +51,13 @@ def proof_field(obj: ObjectModel, opt):
     return search_field(obj, opt).struct
 
 
-def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bool = True) -> dict:
+def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bool = True,
+            contacts: bool = True) -> dict:
     """final_check of poses that are already validated (float [B, D] of this hand): the planner's own seeds and
-    results skip check_pose. depths=False skips the penetration queries (penetration_mm and self_penetration_mm are
-    NaN) for callers that read only the contacts. Returns numpy arrays [B]:
+    results skip check_pose. For callers that read only part of it: depths=False skips the penetration queries and
+    the wrench test (penetration_mm, self_penetration_mm and wrench_resistance are NaN: contacts only);
+    contacts=False skips the contact and wrench kernels (opposition and wrench_resistance NaN, the contact counts
+    and fingers -1: depths only). Returns numpy arrays [B]:
 
     penetration_mm: deepest of hand-in-object and object-in-hand; self_penetration_mm;
     contact_count: links with a surface sample within opt.contact_distance of the object (inside counts);
@@ -80,31 +83,39 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
 
     def one(a, b):
         B = b - a
+        nan = np.full(B, np.nan)
         res = {}
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
-        dense, _ = transform_samples(hand, link_rot, link_pos, "check")
-        surf, _ = transform_samples(hand, link_rot, link_pos, "surface")
         if depths:
+            dense, _ = transform_samples(hand, link_rot, link_pos, "check")
             depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
             check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
                                              float(2.0 * obj.extent), depth_h, depth_o, depth_s, field=field)
+        res["penetration_mm"] = 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()) if depths else nan
+        res["self_penetration_mm"] = 1e3 * depth_s.numpy() if depths else nan
+        if not contacts:
+            none = np.full(B, -1, np.int64)
+            res.update(opposition=nan, wrench_resistance=nan, contact_count=none, contact_fingers=none,
+                       touching_fingers=none, hand_fingers=np.full(B, hand.finger_count))
+            return res
+        surf, _ = transform_samples(hand, link_rot, link_pos, "surface")
         samples, normal_sum, point_sum = check_kernels.links_in_contact(hand, obj, opt.contact_distance, surf)
+        touching = samples.numpy() > 0
+        res["opposition"] = opposition(normal_sum.numpy())
+        res["contact_count"] = touching.sum(axis=1)
+        fingers = touching.astype(np.int64) @ finger_of > 0  # [B, F]
+        res["contact_fingers"] = fingers.sum(axis=1)
+        res["touching_fingers"] = fingers.astype(np.int64) @ (1 << np.arange(fingers.shape[1], dtype=np.int64))
+        res["hand_fingers"] = np.full(B, hand.finger_count)
+        if not depths:  # contacts only
+            res["wrench_resistance"] = nan
+            return res
         residual = wp.zeros((B, 6), dtype=float, device=d)
         violation = wp.zeros((B, 6), dtype=float, device=d)
         limits = wp.array(drive_limits(hand, pose[a:b], opt).astype(np.float32), dtype=float, device=d)
         wrench_kernels.grasp_wrench_resistance(hand, link_rot, link_pos, samples, normal_sum, point_sum, chain, limits,
                                                com, opt.push_force, length, opt.friction, opt.torsional_friction,
                                                opt.wrench_sweeps, residual, violation)
-        touching = samples.numpy() > 0
-        res["opposition"] = opposition(normal_sum.numpy())
-        nan = np.full(B, np.nan)
-        res["penetration_mm"] = 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()) if depths else nan
-        res["self_penetration_mm"] = 1e3 * depth_s.numpy() if depths else nan
-        res["contact_count"] = touching.sum(axis=1)
-        fingers = touching.astype(np.int64) @ finger_of > 0  # [B, F]
-        res["contact_fingers"] = fingers.sum(axis=1)
-        res["touching_fingers"] = fingers.astype(np.int64) @ (1 << np.arange(fingers.shape[1], dtype=np.int64))
-        res["hand_fingers"] = np.full(B, hand.finger_count)
         res["wrench_resistance"] = wrench_score(residual.numpy(), violation.numpy())
         return res
 

@@ -59,8 +59,7 @@ def depenetrate(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> np.
     pose = np.array(pose, dtype=np.float64)
     if steps <= 0 or len(pose) == 0:
         return pose
-    chk_opt = opt.replace(wrench_sweeps=1)  # depths only: the wrench score is not read here
-    v = violation(measure(hand, obj, pose, chk_opt), opt)
+    v = violation(measure(hand, obj, pose, opt, contacts=False), opt)
     fractions = opt.depenetrate_reach * np.arange(1, steps + 1) / steps
     for _, dofs in finger_dofs(hand):
         rows = np.flatnonzero(v > 1.0)
@@ -69,12 +68,12 @@ def depenetrate(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> np.
         cand = np.repeat(pose[rows], steps, axis=0)
         toward_open = np.repeat(hand.open_q[dofs] - pose[rows][:, 9 + dofs], steps, axis=0)
         cand[:, 9 + dofs] += np.tile(fractions, len(rows))[:, None] * toward_open
-        _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, chk_opt), opt).reshape(len(rows), steps))
+        _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, opt, contacts=False), opt).reshape(len(rows), steps))
     rows = np.flatnonzero(v > 1.0)
     if len(rows) and opt.depenetrate_retreat_mm > 0:  # the wrist backed off along the approach axis, joints kept
         backs = 1e-3 * opt.depenetrate_retreat_mm * np.arange(1, steps + 1) / steps
         cand = np.stack([pregrasp_poses(hand, pose[rows], opt.replace(pregrasp_backoff=float(b),
                                                                       pregrasp_open_fraction=0.0))
                          for b in backs], axis=1).reshape(len(rows) * steps, -1)
-        _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, chk_opt), opt).reshape(len(rows), steps))
+        _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, opt, contacts=False), opt).reshape(len(rows), steps))
     return pose

@@ -56,11 +56,10 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
     if steps <= 0 or len(pose) == 0:
         return pose
     fractions = np.linspace(0.0, opt.squeeze_refine_reach, steps + 1)[1:]
-    chk_opt = opt.replace(wrench_sweeps=1)  # penetration and contacts only: the wrench score is not read here
     for bit, dofs in finger_dofs(hand):
         if len(dofs) == 0:
             continue
-        base = measure(hand, obj, pose, chk_opt, depths=False)  # contacts only; depths below, where a pose may change
+        base = measure(hand, obj, pose, opt, depths=False)  # contacts only; depths below, where a pose may change
         todo = np.flatnonzero((base["touching_fingers"] & bit) != bit)
         if len(todo) == 0:
             continue
@@ -73,7 +72,7 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
             return p
 
         def touches(p, depths=False):  # the scan and bisection read contacts only: no penetration queries
-            chk = measure(hand, obj, p, chk_opt, depths=depths)
+            chk = measure(hand, obj, p, opt, depths=depths)
             return (chk["touching_fingers"] & bit) == bit, chk  # every finger of the group touches
 
         # coarse scan for the first fraction that touches (inside counts as touching) ...
@@ -98,7 +97,7 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
             continue
         final = at(hi[rows], rows)
         m = len(rows)  # the refined poses and their starting poses, depths in one call
-        chk = measure(hand, obj, np.concatenate([final, pose[todo[rows]]]), chk_opt)
+        chk = measure(hand, obj, np.concatenate([final, pose[todo[rows]]]), opt, contacts=False)
         pen, self_pen = chk["penetration_mm"], chk["self_penetration_mm"]
         limit = np.maximum(pen[m:], opt.squeeze_refine_penetration_mm)
         self_limit = np.maximum(self_pen[m:], opt.max_self_penetration_mm)
