@@ -2,7 +2,7 @@
 solver iterations and contacts per world, and the steps a grasp needs (issue 15, "what stops throughput").
 
     python bench/sim_profile.py --device cuda:0 --hand allegro --object 025_mug --worlds 1024 4096 16384
-    python bench/sim_profile.py --device cpu --hand allegro --object 025_mug --worlds 4 --steps 4   # smoke run
+    python bench/sim_profile.py --device cpu --hand allegro --object 025_mug --grasps 16   # MuJoCo C's split
 
 Planned-valid grasps (bench/validate.planned_valid) are placed in W worlds (tiled), squeezed for the protocol's
 settle time, then pushed along the six directions in turn (one per world): the state of most steps of a shake test.
@@ -13,6 +13,9 @@ Per variant (SimOptions changes; each is a new scene):
   kernel timer), grouped as collision / constraint / solver / smooth;
 - grasps/s of validate() (queue schedule, steady exit) on the same grasps and the steps each grasp took, so
   that throughput = world-steps/s / steps per grasp can be checked.
+With `--device cpu` the same held state runs on MuJoCo C instead, one grasp at a time in one thread: microseconds
+per mj_step, of them mj_collision alone, contacts and solver iterations per step, per variant (the CPU backend's
+cost split; no kernel timer, no queue run), the variants interleaved over `--rounds` rounds, the fastest kept.
 Result: bench/results/sim-profile-<hand>-<object>-<device>-<date>.json.
 """
 
@@ -128,6 +131,40 @@ def kernel_split(scene, st, W, steps):
     return totals, counts
 
 
+def mujoco_c_rate(scene, st, steps: int) -> dict:
+    """MuJoCo C in the held state of every grasp (squeezed, then pushed along direction i % 6), one thread:
+    microseconds per mj_step and per mj_collision alone, contacts and solver iterations per step."""
+    import mujoco
+
+    from warpgrasp.sim.sequence import DIRECTIONS
+
+    m, opt = scene.mj_model, scene.opt
+    step_s = coll_s = 0.0
+    ncon, niter, n = [], [], 0
+    for i in range(len(st["qpos_grasp"])):
+        d = mujoco.MjData(m)
+        d.qpos[:] = st["qpos_grasp"][i]
+        d.ctrl[:] = st["ctrl_squeeze"][i]
+        mujoco.mj_forward(m, d)
+        mujoco.mj_step(m, d, max(1, int(opt.settle_steps)))
+        d.xfrc_applied[scene.obj_mjbody, 0:3] = (DIRECTIONS[i % 6] * (opt.push_accel * scene.mass)) @ st["R"][i]
+        t = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(m, d)
+            ncon.append(d.ncon)
+            niter.append(int(d.solver_niter[0]))
+        step_s += time.perf_counter() - t
+        t = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_collision(m, d)
+        coll_s += time.perf_counter() - t
+        n += steps
+    return dict(grasps=len(st["qpos_grasp"]), steps=n, us_per_step=1e6 * step_s / n,
+                collision_us_per_step=1e6 * coll_s / n, collision_share=coll_s / step_s,
+                contacts_per_step=float(np.mean(ncon)), solver_iterations_mean=float(np.mean(niter)),
+                geoms=int(m.ngeom), object_parts=len(scene.parts))
+
+
 def queue_run(hand, obj, grasps, device, opt):
     """(grasps/s of the second validate() call, steps each grasp took, success rate) with the queue schedule."""
     from warpgrasp.sim import steppers, validate
@@ -163,6 +200,7 @@ def main(argv=None) -> int:
     p.add_argument("--profile-steps", type=int, default=10, help="eager steps under the kernel timer (CUDA)")
     p.add_argument("--queue-worlds", type=int, default=1024, help="worlds of the validate() queue run (0 = skip)")
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--rounds", type=int, default=3, help="CPU: rounds over the variants (the fastest is the row)")
     p.add_argument("--name", default=None)
     args = p.parse_args(argv)
 
@@ -179,12 +217,18 @@ def main(argv=None) -> int:
     info = machine(dev)
     out = {"machine": info, "args": vars(args), "rates": [], "kernels": [], "queue": []}
     name = args.name or f"sim-profile-{args.hand}-{args.object}"
+    cpu = not dev.startswith("cuda")
+    cpu_scenes = []
     for variant in args.variants:
-        opt = SimOptions(backend="mujoco_warp", **VARIANTS[variant])
-        scene = get_scene(hand, obj, opt, "mujoco_warp", dev)
+        backend = "mujoco_cpu" if cpu else "mujoco_warp"
+        opt = SimOptions(backend=backend, **VARIANTS[variant])
+        scene = get_scene(hand, obj, opt, backend, dev)
         pose = grasp_poses(hand, grasps)
         st = scene.setup(pose, _extra_pose(grasps, "pregrasp", len(pose), hand),
                          _extra_pose(grasps, "squeeze", len(pose), hand))
+        if cpu:  # MuJoCo C: measured below, the variants interleaved
+            cpu_scenes.append((variant, scene, st))
+            continue
         for W in args.worlds:
             try:
                 row, stepper = step_rate(scene, st, W, args.steps, args.block)
@@ -216,7 +260,8 @@ def main(argv=None) -> int:
                 out["kernels"].append({"variant": variant, "worlds": W, "steps": args.profile_steps,
                                        "kernel_seconds": whole,
                                        "categories": {c: v / whole for c, v in cats.items()},
-                                       "top": [{"kernel": k, "share": v / whole, "ms_per_step": 1e3 * v / args.profile_steps,
+                                       "top": [{"kernel": k, "share": v / whole,
+                                                "ms_per_step": 1e3 * v / args.profile_steps,
                                                 "launches_per_step": counts[k] / args.profile_steps} for k, v in top]})
                 print(f"  {variant} kernel split at W={W}: " +
                       ", ".join(f"{c} {100 * v / whole:.0f}%" for c, v in sorted(cats.items(), key=lambda kv: -kv[1])),
@@ -231,9 +276,23 @@ def main(argv=None) -> int:
                   f"{q['world_steps_per_grasp']:.0f} world-steps per grasp, success {100 * q['success']:.1f}%",
                   file=sys.stderr)
         save(name, dev, out)
-    print(markdown([r for r in out["rates"] if "error" not in r],
-                   ["variant", "worlds", "world_steps_per_s", "ms_per_step", "solver_iterations_mean",
-                    "contacts_per_world"]))
+    if cpu:  # rounds over the variants, so that the VM's drift hits them alike; the fastest round is the row
+        best = {}
+        for _ in range(args.rounds):
+            for variant, scene, st in cpu_scenes:
+                row = {"variant": variant, **mujoco_c_rate(scene, st, args.steps)}
+                if variant not in best or row["us_per_step"] < best[variant]["us_per_step"]:
+                    best[variant] = row
+                print(f"  {variant} MuJoCo C: {row['us_per_step']:.0f} us/step, "
+                      f"collision {row['collision_us_per_step']:.0f} us, contacts {row['contacts_per_step']:.1f}, "
+                      f"solver iters {row['solver_iterations_mean']:.1f}", file=sys.stderr)
+        out["rates"] = [best[v] for v, _, _ in cpu_scenes]
+        print(markdown(out["rates"], ["variant", "us_per_step", "collision_us_per_step", "collision_share",
+                                      "contacts_per_step", "solver_iterations_mean", "object_parts"]))
+    else:
+        print(markdown([r for r in out["rates"] if "error" not in r],
+                       ["variant", "worlds", "world_steps_per_s", "ms_per_step", "solver_iterations_mean",
+                        "contacts_per_world"]))
     if out["queue"]:
         print(markdown(out["queue"], ["variant", "worlds", "grasps_per_s", "world_steps_per_grasp", "success"]))
     print(f"wrote {save(name, dev, out)}", file=sys.stderr)

@@ -68,12 +68,14 @@ def depenetrate(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> np.
         cand = np.repeat(pose[rows], steps, axis=0)
         toward_open = np.repeat(hand.open_q[dofs] - pose[rows][:, 9 + dofs], steps, axis=0)
         cand[:, 9 + dofs] += np.tile(fractions, len(rows))[:, None] * toward_open
-        _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, opt, contacts=False), opt).reshape(len(rows), steps))
+        cand_v = violation(measure(hand, obj, cand, opt, contacts=False), opt).reshape(len(rows), steps)
+        _apply(pose, v, rows, cand, cand_v)
     rows = np.flatnonzero(v > 1.0)
     if len(rows) and opt.depenetrate_retreat_mm > 0:  # the wrist backed off along the approach axis, joints kept
         backs = 1e-3 * opt.depenetrate_retreat_mm * np.arange(1, steps + 1) / steps
         cand = np.stack([pregrasp_poses(hand, pose[rows], opt.replace(pregrasp_backoff=float(b),
                                                                       pregrasp_open_fraction=0.0))
                          for b in backs], axis=1).reshape(len(rows) * steps, -1)
-        _apply(pose, v, rows, cand, violation(measure(hand, obj, cand, opt, contacts=False), opt).reshape(len(rows), steps))
+        cand_v = violation(measure(hand, obj, cand, opt, contacts=False), opt).reshape(len(rows), steps)
+        _apply(pose, v, rows, cand, cand_v)
     return pose

@@ -53,7 +53,8 @@ from .types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["Search", "Term", "TERMS", "register_term", "PLAN_TERMS", "SCENE_TERMS", "FIT_TERMS", "ContactTarget",
            "SceneObstacles", "descend", "evaluate", "evaluate_energy", "memory_per_pose", "chunk_size", "chunks",
-           "adam_groups", "rotation_rate_scale", "ROTATION_LEVER", "worker_threads", "search_field", "term_weights",
+           "adam_groups", "rotation_rate_scale", "ROTATION_LEVER", "worker_threads", "chunk_ranges", "search_field",
+           "term_weights",
            "run_chunks"]
 
 @dataclass(frozen=True)
@@ -562,7 +563,7 @@ def _in_threads(fn, ranges, threads: int, device, terms):
 MIN_GRASPS_PER_THREAD = 16
 
 
-def _ranges(hand, options, terms, total: int, threads: int, multiple: int = 1, map_points: int = 0):
+def chunk_ranges(hand, options, terms, total: int, threads: int, multiple: int = 1, map_points: int = 0):
     """Chunks of a run: within the memory budget (chunk_size), each a multiple of `multiple` rows, and, on several
     threads, at least min(threads, total // MIN_GRASPS_PER_THREAD) of them, as even as the budget allows."""
     per = chunk_size(hand, options, terms, map_points)
@@ -580,7 +581,7 @@ def run_chunks(fn, hand: HandModel, options, terms, total: int, threads: int | N
     least min(threads, total // MIN_GRASPS_PER_THREAD) chunks). fn builds its own Search of rows a:b and runs it
     with `stop` (a threading.Event set on Ctrl-C); map_points: N of contact_error's map (chunk_size)."""
     n_threads = worker_threads(hand.device, options, threads)
-    ranges = _ranges(hand, options, terms, total, n_threads, multiple, map_points)
+    ranges = chunk_ranges(hand, options, terms, total, n_threads, multiple, map_points)
     return _in_threads(fn, ranges, n_threads, hand.device, terms)
 
 
@@ -602,7 +603,7 @@ def descend(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options, steps:
             return
         out[a:b] = search.pose.numpy()
 
-    _in_threads(one, _ranges(hand, options, terms, len(pose), n_threads), n_threads, hand.device, terms)
+    _in_threads(one, chunk_ranges(hand, options, terms, len(pose), n_threads), n_threads, hand.device, terms)
     return out
 
 
@@ -612,7 +613,7 @@ def evaluate(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options, terms
     a field: these are the reported energies). threads: as descend's."""
     weights = term_weights(options, terms)
     n_threads = worker_threads(hand.device, options, threads)
-    ranges = _ranges(hand, options, terms, len(pose), n_threads)
+    ranges = chunk_ranges(hand, options, terms, len(pose), n_threads)
     if not ranges:
         return np.zeros(0), {t: np.zeros(0) for t in terms}
 
