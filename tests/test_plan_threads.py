@@ -39,7 +39,7 @@ def test_descend_and_evaluate_split_over_threads(models):
     hand, obj = models
     rng = np.random.default_rng(0)
     seeds = wg.planner.collision_free_seeds(hand, obj, 2 * search.MIN_GRASPS_PER_THREAD + 3, rng, SHORT)
-    assert len(search._ranges(hand, SHORT, search.PLAN_TERMS, len(seeds), 2)) == 2
+    assert len(search.chunk_ranges(hand, SHORT, search.PLAN_TERMS, len(seeds), 2)) == 2
     a = search.descend(hand, obj, seeds, SHORT, 6, 3, threads=1)
     b = search.descend(hand, obj, seeds, SHORT, 6, 3, threads=2)
     np.testing.assert_array_equal(a, b)
@@ -98,8 +98,8 @@ def test_tape_is_per_thread_after_threads_ran(models):
 
 def test_small_batches_stay_on_one_thread(models):
     hand, _ = models
-    assert len(search._ranges(hand, SHORT, search.PLAN_TERMS, search.MIN_GRASPS_PER_THREAD + 1, 2)) == 1
-    assert len(search._ranges(hand, SHORT, search.PLAN_TERMS, 64, 2)) == 2
+    assert len(search.chunk_ranges(hand, SHORT, search.PLAN_TERMS, search.MIN_GRASPS_PER_THREAD + 1, 2)) == 1
+    assert len(search.chunk_ranges(hand, SHORT, search.PLAN_TERMS, 64, 2)) == 2
 
 
 def test_worker_threads_and_bad_counts():

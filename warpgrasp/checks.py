@@ -18,7 +18,7 @@ from .kernels import checks as check_kernels
 from .kernels import wrench as wrench_kernels
 from .kinematics import check_pose, forward_kinematics, to_pose_array, transform_samples
 from .pregrasp import pregrasp_poses, squeeze_poses
-from .search import PLAN_TERMS, _ranges, evaluate, search_field, worker_threads
+from .search import PLAN_TERMS, chunk_ranges, evaluate, search_field, worker_threads
 from .squeeze_force import squeeze_targets
 from .types import HandModel, ObjectModel
 
@@ -151,7 +151,7 @@ def check_chunks(fn, hand: HandModel, opt, total: int) -> list:
     MIN_GRASPS_PER_THREAD poses each; Warp releases the GIL inside a CPU launch). A pose's result does not depend
     on its chunk, so the checks are the same for any thread count."""
     n_threads = worker_threads(hand.device, opt)
-    ranges = _ranges(hand, opt, PLAN_TERMS, total, n_threads)
+    ranges = chunk_ranges(hand, opt, PLAN_TERMS, total, n_threads)
     if n_threads <= 1 or len(ranges) <= 1:
         return [fn(a, b) for a, b in ranges]
     _load_check_kernels(hand.device)
