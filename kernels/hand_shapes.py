@@ -56,8 +56,8 @@ def mesh_closest_point(mesh: wp.uint64, p: wp.vec3, max_dist: float, closed: int
     """Closest point on a shape mesh to p (xyz, shape frame) and the side of p (w: +1 outside, -1 inside,
     0 when nothing lies within max_dist). The side of a closed mesh (closed != 0) comes from ray parity, of any
     other mesh from the winding number: the same side on closed meshes (0 of 960k points differ on the SVH,
-    Panda and gym Shadow meshes, inside, outside and within 0.5 mm of the surface), at half the cost. Its custom
-    adjoint is zero: the closest point is a constant."""
+    Panda and gym Shadow meshes, inside, outside and within 0.5 mm of the surface; bench/mesh_sides.py), for less
+    work. Its custom adjoint is zero: the closest point is a constant."""
     if closed != 0:
         q = wp.mesh_query_point_sign_parity(mesh, p, max_dist)
         if q.result:
