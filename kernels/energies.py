@@ -166,8 +166,7 @@ def self_collision_barrier_kernel(
     """
     b, i = wp.tid()
     accumulate_hand_shapes(points[b, i], b, link_rot, link_pos, link_spheres, shapes, point_link[i], SHAPES_BARRIER,
-                           d_hat, weight,
-                           energy_out)
+                           d_hat, weight, energy_out)
 
 
 # ------------------------------------------- the shape barriers (and E_pen's object part) with their gradient

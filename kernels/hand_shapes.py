@@ -2,8 +2,7 @@
 
 Shapes are sorted by link: the shapes of link l are shape_*[link_shape_start[l]:link_shape_start[l + 1]].
 A query point first skips whole links whose posed bounding sphere (link_spheres_kernel, once per launch) is out of
-reach, then single shapes whose bound
-sphere is, and only then evaluates a signed distance. accumulate_hand_shapes gives three kinds of value:
+reach, then single shapes whose bound sphere is, and only then evaluates a signed distance. accumulate_hand_shapes gives three kinds of value:
 
     SHAPES_BARRIER  weight * barrier(sdf, reach)        summed (collision barriers: differentiable)
     SHAPES_DEPTH    max(-sdf, 0)                        maxed  (final-check penetration depths)

@@ -7,8 +7,6 @@ grasps with the thresholds they were given.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 import warp as wp
 
@@ -18,7 +16,7 @@ from .kernels import checks as check_kernels
 from .kernels import wrench as wrench_kernels
 from .kinematics import check_pose, forward_kinematics, to_pose_array, transform_samples
 from .pregrasp import pregrasp_poses, squeeze_poses
-from .search import PLAN_TERMS, chunk_ranges, evaluate, search_field, worker_threads
+from .search import PLAN_TERMS, chunk_ranges, evaluate, map_in_threads, search_field, worker_threads
 from .squeeze_force import squeeze_targets
 from .types import HandModel, ObjectModel
 
@@ -86,13 +84,8 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
         nan = np.full(B, np.nan)
         res = {}
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
-        if depths:
-            dense, _ = transform_samples(hand, link_rot, link_pos, "check")
-            depth_h, depth_o, depth_s = (wp.zeros(B, dtype=float, device=d) for _ in range(3))
-            check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
-                                             float(2.0 * obj.extent), depth_h, depth_o, depth_s, field=field)
-        res["penetration_mm"] = 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()) if depths else nan
-        res["self_penetration_mm"] = 1e3 * depth_s.numpy() if depths else nan
+        res["penetration_mm"], res["self_penetration_mm"] = (
+            _depths_mm(hand, obj, link_rot, link_pos, field, self_too=True) if depths else (nan, nan))
         if not contacts:
             none = np.full(B, -1, np.int64)
             res.update(opposition=nan, wrench_resistance=nan, contact_count=none, contact_fingers=none,
@@ -130,19 +123,25 @@ def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bo
 def object_penetration_mm(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> np.ndarray:
     """measure()'s penetration_mm [B] alone (deepest of hand-in-object and object-in-hand, mm), for callers that
     read nothing else (seed filter, approach check): no self-penetration, contact or wrench launches."""
-    d = hand.device
     field = proof_field(obj, opt)
 
     def one(a, b):
         link_rot, link_pos = forward_kinematics(hand, to_pose_array(hand, pose[a:b]))
-        dense, _ = transform_samples(hand, link_rot, link_pos, "check")
-        depth_h, depth_o = (wp.zeros(b - a, dtype=float, device=d) for _ in range(2))
-        check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
-                                         float(2.0 * obj.extent), depth_h, depth_o, field=field)
-        return 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy())
+        return _depths_mm(hand, obj, link_rot, link_pos, field, self_too=False)[0]
 
     out = check_chunks(one, hand, opt, len(pose))
     return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
+
+
+def _depths_mm(hand: HandModel, obj: ObjectModel, link_rot, link_pos, field, self_too: bool):
+    """(deepest of hand-in-object and object-in-hand [B] mm, self-penetration [B] mm or None) of posed hands."""
+    d, B = hand.device, link_rot.shape[0]
+    dense, _ = transform_samples(hand, link_rot, link_pos, "check")
+    depth_h, depth_o = (wp.zeros(B, dtype=float, device=d) for _ in range(2))
+    depth_s = wp.zeros(B, dtype=float, device=d) if self_too else None
+    check_kernels.penetration_depths(hand, obj, link_rot, link_pos, dense, obj.surface_points,
+                                     float(2.0 * obj.extent), depth_h, depth_o, depth_s, field=field)
+    return 1e3 * np.maximum(depth_h.numpy(), depth_o.numpy()), (1e3 * depth_s.numpy() if self_too else None)
 
 
 def check_chunks(fn, hand: HandModel, opt, total: int) -> list:
@@ -151,12 +150,8 @@ def check_chunks(fn, hand: HandModel, opt, total: int) -> list:
     MIN_GRASPS_PER_THREAD poses each; Warp releases the GIL inside a CPU launch). A pose's result does not depend
     on its chunk, so the checks are the same for any thread count."""
     n_threads = worker_threads(hand.device, opt)
-    ranges = chunk_ranges(hand, opt, PLAN_TERMS, total, n_threads)
-    if n_threads <= 1 or len(ranges) <= 1:
-        return [fn(a, b) for a, b in ranges]
-    _load_check_kernels(hand.device)
-    with ThreadPoolExecutor(max_workers=min(n_threads, len(ranges)), thread_name_prefix="warpgrasp-check") as pool:
-        return list(pool.map(lambda r: fn(*r), ranges))
+    return map_in_threads(lambda a, b, stop: fn(a, b), chunk_ranges(hand, opt, PLAN_TERMS, total, n_threads),
+                          n_threads, lambda: _load_check_kernels(hand.device), name="warpgrasp-check")
 
 
 def _load_check_kernels(device) -> None:

@@ -54,8 +54,7 @@ from .types import HandModel, ObjectModel, SceneObstacles
 __all__ = ["Search", "Term", "TERMS", "register_term", "PLAN_TERMS", "SCENE_TERMS", "FIT_TERMS", "ContactTarget",
            "SceneObstacles", "descend", "evaluate", "evaluate_energy", "memory_per_pose", "chunk_size", "chunks",
            "adam_groups", "rotation_rate_scale", "ROTATION_LEVER", "worker_threads", "chunk_ranges", "search_field",
-           "term_weights",
-           "run_chunks"]
+           "term_weights", "run_chunks", "map_in_threads"]
 
 @dataclass(frozen=True)
 class Term:
@@ -540,15 +539,22 @@ def _load_kernels(device, terms):
 
 
 def _in_threads(fn, ranges, threads: int, device, terms):
-    """[fn(a, b, stop) for (a, b) in ranges], in `threads` worker threads when there are several ranges.
-    Ctrl-C (KeyboardInterrupt in the waiting thread) sets the stop event that fn's searches check each step,
+    """map_in_threads with the search's kernel modules loaded first."""
+    return map_in_threads(fn, ranges, threads, lambda: _load_kernels(device, terms))
+
+
+def map_in_threads(fn, ranges, threads: int, load=None, name: str = "warpgrasp-search") -> list:
+    """[fn(a, b, stop) for (a, b) in ranges], in `threads` worker threads (named `name`-N) when there are several
+    ranges; load(), if given, runs first (load the kernel modules fn launches: Warp does not lock a module's first
+    load). Ctrl-C (KeyboardInterrupt in the waiting thread) sets the stop event that fn's searches check each step,
     waits for the workers and re-raises."""
     stop = threading.Event()
     if threads <= 1 or len(ranges) <= 1:
         return [fn(a, b, stop) for a, b in ranges]
     _thread_local_tape()
-    _load_kernels(device, terms)
-    with ThreadPoolExecutor(max_workers=min(threads, len(ranges)), thread_name_prefix="warpgrasp-search") as pool:
+    if load is not None:
+        load()
+    with ThreadPoolExecutor(max_workers=min(threads, len(ranges)), thread_name_prefix=name) as pool:
         futures = [pool.submit(fn, a, b, stop) for a, b in ranges]
         try:
             return [f.result() for f in futures]

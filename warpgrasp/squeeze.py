@@ -71,14 +71,13 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
             p[:, 9 + dofs] += t[:, None] * delta[rows]
             return p
 
-        def touches(p, depths=False):  # the scan and bisection read contacts only: no penetration queries
-            chk = measure(hand, obj, p, opt, depths=depths)
-            return (chk["touching_fingers"] & bit) == bit, chk  # every finger of the group touches
+        def touches(p):  # the scan and bisection read contacts only: no penetration queries
+            return (measure(hand, obj, p, opt, depths=False)["touching_fingers"] & bit) == bit  # the whole group
 
         # coarse scan for the first fraction that touches (inside counts as touching) ...
         grid = np.repeat(fractions[:, None], n, axis=1)  # [T, n]
         cand = np.concatenate([at(grid[i]) for i in range(steps)])
-        hit, _ = touches(cand)
+        hit = touches(cand)
         hit = hit.reshape(steps, n)
         found = hit.any(axis=0)
         first = hit.argmax(axis=0)
@@ -90,7 +89,7 @@ def squeeze_refine(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt) -> 
             if len(rows) == 0:
                 break
             mid = 0.5 * (lo[rows] + hi[rows])
-            t_hit, _ = touches(at(mid, rows))
+            t_hit = touches(at(mid, rows))
             hi[rows] = np.where(t_hit, mid, hi[rows])
             lo[rows] = np.where(t_hit, lo[rows], mid)
         if len(rows) == 0:
