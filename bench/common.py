@@ -71,6 +71,21 @@ def object_path(name: str) -> str:
     return path if os.path.isfile(path) else name
 
 
+def package_files(entries) -> list:
+    """The files that exist among (installed package, path parts inside it) pairs, in order (third-party hand
+    descriptions that tests and benches use where their package is installed)."""
+    import importlib.util
+
+    out = []
+    for package, parts in entries:
+        spec = importlib.util.find_spec(package)
+        if spec is not None and spec.submodule_search_locations:
+            path = os.path.join(list(spec.submodule_search_locations)[0], *parts)
+            if os.path.exists(path):
+                out.append(path)
+    return out
+
+
 def quiet_hand(name: str, device: str = "cpu"):
     """warpgrasp.load_hand without its load-time warnings (the bench's own output stays readable)."""
     import warnings

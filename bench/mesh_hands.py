@@ -25,21 +25,12 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import machine, markdown, quiet_object, save  # noqa: E402
+from common import machine, markdown, package_files, quiet_object, save  # noqa: E402
 
 
 def default_hands() -> list:
-    import importlib.util
-
-    out = []
-    for package, parts in (("robosuite_models", ("assets", "grippers", "schunk_svh_right_hand.xml")),
-                           ("pybullet_data", ("franka_panda", "panda.urdf"))):
-        spec = importlib.util.find_spec(package)
-        if spec is not None and spec.submodule_search_locations:
-            path = os.path.join(list(spec.submodule_search_locations)[0], *parts)
-            if os.path.exists(path):
-                out.append(path)
-    return out
+    return package_files((("robosuite_models", ("assets", "grippers", "schunk_svh_right_hand.xml")),
+                          ("pybullet_data", ("franka_panda", "panda.urdf"))))
 
 
 def boxed(desc):

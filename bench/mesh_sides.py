@@ -11,7 +11,6 @@ Result: bench/results/mesh-sides-<device>-<date>.json.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import sys
 import warnings
@@ -20,22 +19,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import machine, markdown, save  # noqa: E402
+from common import machine, markdown, package_files, save  # noqa: E402
 
 DEFAULT = (("robosuite_models", ("assets", "grippers", "schunk_svh_right_hand.xml")),
            ("pybullet_data", ("franka_panda", "panda.urdf")),
            ("gymnasium_robotics", ("envs", "assets", "hand", "reach.xml")))
-
-
-def default_hands() -> list:
-    out = []
-    for package, parts in DEFAULT:
-        spec = importlib.util.find_spec(package)
-        if spec is not None and spec.submodule_search_locations:
-            path = os.path.join(list(spec.submodule_search_locations)[0], *parts)
-            if os.path.exists(path):
-                out.append(path)
-    return out
 
 
 def main(argv=None) -> int:
@@ -61,7 +49,7 @@ def main(argv=None) -> int:
 
     rng = np.random.default_rng(0)
     rows = []
-    for path in args.hands or default_hands():
+    for path in args.hands or package_files(DEFAULT):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             hand = wg.load_hand(path, device=args.device)
