@@ -2,6 +2,7 @@
 never used, with independent re-checks of the grasps it calls valid.
 
     python bench/held_quality.py [--hands barrett allegro shadow leap] [--objects ...] [--num 24] [--threads 2]
+                                 [--no-relax-failures]
 
 Per (hand, object): `warpgrasp.held.plan_held(num)` under the default protocol. Then, for scoring only:
 - every planned grasp that failed the gate is shake-tested too, so `valid` can be scored against "held" over all
@@ -11,7 +12,8 @@ Per (hand, object): `warpgrasp.held.plan_held(num)` under the default protocol. 
   (2 ms), the protocol's own unconverged setting (README: 87.5-96.9% agreement with 4 ms for Allegro): held of valid
   under a check that did not choose them.
 Reported: valid, gate, held of planned, held of valid (full windows / fine step), agreement, penetration of valid
-(final check, mm), diversity of valid (joint std, wrist translation std, approach spread), plan + shake seconds and
+(final check, mm), diversity of valid (joint std, wrist translation std, approach spread), the share of grasps made
+valid by plan_held's second chance (relaxed), plan + shake seconds (shake: the tests and the second chance) and
 valid grasps per second of plan_held. Result: bench/results/held-quality-<device>-<date>.json.
 """
 
@@ -24,7 +26,7 @@ from common import quiet_hand, quiet_object
 from quality import _diversity
 
 
-def run(device, hands, objects, num, seed=0, threads=2):
+def run(device, hands, objects, num, seed=0, threads=2, no_relax_failures=False):
     import warpgrasp as wg
     from warpgrasp.held import plan_held
     from warpgrasp.sim import SimOptions
@@ -39,7 +41,7 @@ def run(device, hands, objects, num, seed=0, threads=2):
             obj = quiet_object(obj_name, device)
             wg.validate(hand, obj, wg.plan(hand, obj, 2, seed=seed + 99), options=sim)  # builds and caches the scene
             t = time.perf_counter()
-            g = plan_held(hand, obj, num, seed=seed, sim_options=sim)
+            g = plan_held(hand, obj, num, seed=seed, sim_options=sim, relax_failures=not no_relax_failures)
             seconds = time.perf_counter() - t
             val = g.metadata["validation"]
             gate, held, valid = g.terms["gate"] > 0, g.terms["held"].copy(), np.asarray(g.valid, bool)
@@ -61,7 +63,8 @@ def run(device, hands, objects, num, seed=0, threads=2):
                    "rule_valid": float(np.mean(g.terms["rule_valid"] > 0)),
                    "max_pen_valid_mm": float(g.penetration_mm[valid].max()) if n_valid else 0.0,
                    "mean_pen_valid_mm": float(g.penetration_mm[valid].mean()) if n_valid else 0.0,
-                   **_diversity(hand, g, valid), "plan_s": seconds - val["seconds"], "shake_s": val["seconds"],
+                   **_diversity(hand, g, valid), "relaxed": float(np.mean(g.terms["relaxed"] > 0)),
+                   "plan_s": seconds - val["seconds"], "shake_s": val["seconds"],
                    "seconds": seconds, "valid_per_s": n_valid / seconds}
             rows.append(row)
             pooled.append((g, valid, held, gate, again))
@@ -90,6 +93,7 @@ def run(device, hands, objects, num, seed=0, threads=2):
                      "diversity_rad": float(np.mean([r["diversity_rad"] for r in sub])),
                      "wrist_translation_std_m": float(np.mean([r["wrist_translation_std_m"] for r in sub])),
                      "approach_spread_rad": float(np.mean([r["approach_spread_rad"] for r in sub])),
+                     "relaxed": float(np.mean([r["relaxed"] for r in sub])),
                      "plan_s": sum(r["plan_s"] for r in sub), "shake_s": sum(r["shake_s"] for r in sub),
                      "seconds": secs, "valid_per_s": float(valid.sum()) / secs})
     return rows, per_grasp, sim
@@ -97,11 +101,13 @@ def run(device, hands, objects, num, seed=0, threads=2):
 
 COLUMNS = ["hand", "object", "planned", "valid", "gate", "held_of_planned", "held_of_valid_full_windows",
            "held_of_valid_fine_step", "agreement", "rule_valid", "max_pen_valid_mm", "diversity_rad",
-           "wrist_translation_std_m", "approach_spread_rad", "plan_s", "shake_s", "valid_per_s"]
+           "wrist_translation_std_m", "approach_spread_rad", "relaxed", "plan_s", "shake_s", "valid_per_s"]
 
 
 def main():
-    quality.main(run, COLUMNS, __doc__, num=24, threads=2, name="held-quality")
+    quality.main(run, COLUMNS, __doc__, num=24, threads=2, name="held-quality",
+                 flags=[("--no-relax-failures", dict(action="store_true",
+                                                     help="plan_held(relax_failures=False): no second chance"))])
 
 
 if __name__ == "__main__":

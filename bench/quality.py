@@ -119,8 +119,9 @@ COLUMNS = ["hand", "object", "planned", "valid", "held_of_valid", "held_of_plann
            "diversity_rad", "wrist_translation_std_m", "approach_spread_rad", "plan_s", "validate_s"]
 
 
-def main(run=run, columns=COLUMNS, doc=__doc__, num=12, threads=1, name="quality"):
-    """The command line of this bench and of bench/held_quality.py (its run, columns and defaults)."""
+def main(run=run, columns=COLUMNS, doc=__doc__, num=12, threads=1, name="quality", flags=()):
+    """The command line of this bench and of bench/held_quality.py (its run, columns and defaults). flags: extra
+    (flag, argparse keywords) whose values go to run() as keywords."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default="cpu")
     p.add_argument("--hands", nargs="+", default=["barrett", "allegro", "shadow", "leap"])
@@ -129,13 +130,17 @@ def main(run=run, columns=COLUMNS, doc=__doc__, num=12, threads=1, name="quality
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=threads, help="MuJoCo C threads (0 = all cores)")
     p.add_argument("--name", default=name, help="result file prefix")
+    for flag, kw in flags:
+        p.add_argument(flag, **kw)
     a = p.parse_args()
-    rows, per_grasp, sim = run(a.device, a.hands, a.objects, a.num, a.seed, a.threads)
+    extra = {flag.lstrip("-").replace("-", "_"): getattr(a, flag.lstrip("-").replace("-", "_")) for flag, _ in flags}
+    rows, per_grasp, sim = run(a.device, a.hands, a.objects, a.num, a.seed, a.threads, **extra)
     print(markdown(rows, columns))
     import warpgrasp as wg
 
     print("saved", save(a.name, a.device, {"machine": machine(a.device), "protocol": sim.protocol,
                                           "plan_options": wg.PlanOptions().to_dict(), "num": a.num, "seed": a.seed,
+                                          **extra,
                                           "rows": rows, "grasps": per_grasp}))
 
 

@@ -37,7 +37,7 @@ def test_gate_rejects_the_sunk_grasp(crafted):
 
 def test_valid_means_gate_and_held(jaw, cube, crafted, monkeypatch):
     monkeypatch.setattr(held_module, "plan", lambda *a, **k: crafted)
-    g = plan_held(jaw, cube, 3)
+    g = plan_held(jaw, cube, 3, relax_failures=False)
     sunk = int(np.flatnonzero(g.pose[:, 9] < HALF - 0.005)[0])  # sorted: find each crafted grasp again
     far = int(np.flatnonzero(g.pose[:, 2] < -TCP_Z - 0.01)[0])
     ok = ({0, 1, 2} - {sunk, far}).pop()
@@ -47,7 +47,28 @@ def test_valid_means_gate_and_held(jaw, cube, crafted, monkeypatch):
     assert g.metadata["valid_rule"] == "shake"
     v = g.metadata["validation"]
     assert v["num_simulated"] == 2 and v["num_held"] == 1 and v["protocol"] == "dexgraspbench"
-    assert set(g.terms) >= {"rule_valid", "gate", "held"}
+    assert set(g.terms) >= {"rule_valid", "gate", "held", "relaxed"} and not g.terms["relaxed"].any()
+
+
+def test_second_chance_relaxes_the_sunk_grasp_out_of_the_cube(jaw, cube, crafted, monkeypatch):
+    """The grasp sunk 1 cm fails the gate; relaxed against the collider its fingers are pushed back to the faces,
+    and that relaxed grasp is gated, shake-tested and kept. The grasp 5 cm back touches nothing, and relaxing
+    (wrist fixed) cannot make it hold."""
+    monkeypatch.setattr(held_module, "plan", lambda *a, **k: crafted)
+    g = plan_held(jaw, cube, 3)
+    relaxed = np.flatnonzero(g.terms["relaxed"] > 0)
+    assert len(relaxed) == 1
+    r = int(relaxed[0])
+    assert abs(g.pose[r, 9] - HALF) < 2e-3  # back at the face (it started 1 cm inside)
+    assert g.penetration_mm[r] <= wg.PlanOptions().max_penetration_mm
+    assert g.valid[r] and g.terms["gate"][r] == 1.0 and g.terms["held"][r] == 1.0
+    far = int(np.flatnonzero(g.pose[:, 2] < -TCP_Z - 0.01)[0])
+    assert not g.valid[far] and g.terms["relaxed"][far] == 0.0 and g.terms["held"][far] == 0.0
+    assert g.valid.sum() == 2
+    v = g.metadata["validation"]
+    assert v["num_relaxed"] == 2 and v["num_relaxed_held"] == 1 and v["num_held"] == 2
+    again = validate(jaw, cube, g.subset(relaxed))  # the kept grasp is the one that was tested
+    assert again.success.tolist() == [True]
 
 
 def test_planned_valid_grasps_hold_when_tested_again(jaw, cube):

@@ -10,13 +10,21 @@ penetration <= max_penetration_mm (MuJoCo tolerates a few mm), self-penetration 
 simulated hand does not collide with itself) and the approach from the pregrasp within
 max_approach_penetration_mm. Contacts, fingers, opposition and the wrench test are replaced by the simulation's
 verdict. Only grasps that pass the gate are simulated.
+
+Second chance (`relax_failures`, on by default): the simulation collides with convex parts of the object, which
+stand up to a few mm proud of the mesh the planner checks against, so a grasp that touches the mesh can start a few
+mm inside the collider; the contact then kicks the weightless object away before the fingers close (most of Shadow's
+"no contact" failures). Every grasp that fails the gate or the shake test is relaxed once against that collider
+(warpgrasp.sim.relax_joints: wrist and object fixed, contacts push the fingers out), re-assembled as the planner
+assembles its grasps (checks.assemble_grasps: energies, final check, pregrasp, squeeze), gated and shake-tested
+again; where the relaxed grasp passes, it replaces the planned one (terms["relaxed"] = 1).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .checks import within_penetration_limits
+from .checks import assemble_grasps, within_penetration_limits
 from .grasps import Grasps
 from .options import PlanOptions
 from .planner import plan
@@ -32,32 +40,77 @@ def geometric_gate(grasps: Grasps, options: PlanOptions) -> np.ndarray:
                                       "approach_penetration_mm": grasps.terms["approach_penetration_mm"]}, options)
 
 
+def _gate_and_test(hand, obj, grasps: Grasps, opt, sopt, progress):
+    """(gate [B] bool, held [B] float: 1 / 0, NaN where not simulated, report or None) of grasps."""
+    from .sim import validate
+
+    gate = geometric_gate(grasps, opt) if len(grasps) else np.zeros(0, dtype=bool)
+    held = np.full(len(grasps), np.nan)
+    report = None
+    if gate.any():
+        idx = np.flatnonzero(gate)
+        report = validate(hand, obj, grasps.subset(idx), options=sopt, progress=progress)
+        held[idx] = np.asarray(report.success, dtype=np.float64)
+    return gate, held, report
+
+
+def _replace_rows(grasps: Grasps, rows: np.ndarray, new: Grasps) -> Grasps:
+    """grasps with rows `rows` taken from `new` (same length as rows; same terms)."""
+    def put(a, b):
+        if a is None:
+            return None
+        a = np.array(a, copy=True)
+        a[rows] = b
+        return a
+
+    terms = {k: put(v, new.terms[k]) for k, v in grasps.terms.items() if k in new.terms}
+    return Grasps(grasps.hand_name, grasps.dof_names, put(grasps.pose, new.pose), put(grasps.energy, new.energy),
+                  terms, put(grasps.penetration_mm, new.penetration_mm), put(grasps.contact_count, new.contact_count),
+                  put(grasps.valid, new.valid), put(grasps.pregrasp, new.pregrasp), put(grasps.squeeze, new.squeeze),
+                  grasps.metadata)
+
+
 def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | None = None, sim_options=None,
-              progress: bool = False) -> Grasps:
+              progress: bool = False, relax_failures: bool = True) -> Grasps:
     """plan() + the shake test on every grasp that passes the geometric gate. Returns all planned grasps, valid
     (gate and held) first, by energy; terms gain "rule_valid" (checks.is_valid's verdict, 0 / 1), "gate" (0 / 1)
     and "held" (1 held, 0 failed, NaN not simulated); metadata["valid_rule"] = "shake" and
     metadata["validation"] the report's aggregates (protocol, backend, success rate of the simulated grasps,
     seconds; per-grasp detail: validate() the valid grasps again). sim_options: SimOptions (default: the strict
-    default protocol)."""
-    from .sim import SimOptions, validate  # Newton loads only when asked
+    default protocol). relax_failures: the second chance of the module docstring (terms gain "relaxed", 0 / 1;
+    metadata["validation"] counts "num_relaxed_held" and includes the relaxation's seconds)."""
+    import time
+
+    from .sim import SimOptions
+    from .sim.relax import relax_joints  # Newton loads only when asked
 
     opt = options or PlanOptions()
     sopt = sim_options or SimOptions()
     grasps = plan(hand, obj, num_grasps, seed=seed, options=opt, progress=progress)
-    B = len(grasps)
-    gate = geometric_gate(grasps, opt) if B else np.zeros(0, dtype=bool)
-    held = np.full(B, np.nan)
+    rule_valid = np.asarray(grasps.valid, dtype=np.float64)
+    gate, held, report = _gate_and_test(hand, obj, grasps, opt, sopt, progress)
     summary = {"protocol": sopt.protocol, "num_simulated": int(gate.sum()), "num_held": 0, "seconds": 0.0}
-    if gate.any():
-        idx = np.flatnonzero(gate)
-        report = validate(hand, obj, grasps.subset(idx), options=sopt, progress=progress)
-        held[idx] = np.asarray(report.success, dtype=np.float64)
-        summary.update(backend=report.backend, device=report.device,
-                       num_held=int(report.num_success), success_rate=float(report.success_rate),
-                       seconds=float(report.seconds), object_collision=report.object_collision)
-    terms = dict(grasps.terms, rule_valid=np.asarray(grasps.valid, dtype=np.float64), gate=gate.astype(np.float64),
-                 held=held)
+    if report is not None:
+        summary.update(backend=report.backend, device=report.device, num_held=int(report.num_success),
+                       success_rate=float(report.success_rate), seconds=float(report.seconds),
+                       object_collision=report.object_collision)
+    relaxed = np.zeros(len(grasps))
+    retry = np.flatnonzero(~(gate & (held == 1.0)))
+    if relax_failures and len(retry):
+        t = time.perf_counter()
+        pose, _ = relax_joints(hand, obj, grasps.pose[retry], options=sopt)
+        again = assemble_grasps(hand, obj, pose, opt)  # in retry's order
+        gate_r, held_r, _ = _gate_and_test(hand, obj, again, opt, sopt, progress)
+        won = gate_r & (held_r == 1.0)
+        if won.any():
+            rows = retry[won]
+            grasps = _replace_rows(grasps, rows, again.subset(np.flatnonzero(won)))
+            gate[rows], held[rows], relaxed[rows] = True, 1.0, 1.0
+            rule_valid[rows] = np.asarray(again.valid, dtype=np.float64)[won]
+        summary.update(num_relaxed=int(len(retry)), num_relaxed_simulated=int(gate_r.sum()),
+                       num_relaxed_held=int(won.sum()), num_held=summary["num_held"] + int(won.sum()),
+                       seconds=summary["seconds"] + time.perf_counter() - t)
+    terms = dict(grasps.terms, rule_valid=rule_valid, gate=gate.astype(np.float64), held=held, relaxed=relaxed)
     out = Grasps(grasps.hand_name, grasps.dof_names, grasps.pose, grasps.energy, terms, grasps.penetration_mm,
                  grasps.contact_count, gate & (held == 1.0), grasps.pregrasp, grasps.squeeze,
                  dict(grasps.metadata, valid_rule="shake", validation=summary))
