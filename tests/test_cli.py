@@ -152,6 +152,12 @@ def test_plan_validate_marks_held_grasps_valid(capsys, tmp_path):
     g = wg.Grasps.load(str(out_file))
     assert summary["num_valid"] == int(g.valid.sum()) == summary["validation"]["num_held"]
     assert np.array_equal(g.valid, (g.terms["gate"] > 0) & (g.terms["held"] == 1.0))
+    assert summary["validation"]["num_relaxed"] == int(np.sum(~g.valid | (g.terms["relaxed"] > 0)))  # second chance
+    rc, out, _ = run_main(capsys, "plan", "--hand", "parallel_jaw", "--object", "cube", "--num", "4", "--steps", "60",
+                          "--seed", "0", "--device", "cpu", "--validate", "--no-relax-failures",
+                          "--out", str(out_file), "--json")
+    assert rc == 0 and "num_relaxed" not in json.loads(out)["validation"]
+    assert not (wg.Grasps.load(str(out_file)).terms["relaxed"] > 0).any()
 
 
 def test_module_entry_point_from_checkout(tmp_path):

@@ -130,7 +130,7 @@ def _cmd_plan(args) -> int:
 
         sopt = SimOptions() if args.protocol is None else SimOptions(protocol=args.protocol)
         grasps = plan_held(hand, obj, args.num, seed=args.seed, options=opts, sim_options=sopt,
-                           progress=_progress(args))
+                           progress=_progress(args), relax_failures=not args.no_relax_failures)
     else:
         grasps = wg.plan(hand, obj, args.num, seed=args.seed, options=opts, progress=_progress(args))
     seconds = time.perf_counter() - t1
@@ -195,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "the geometric rule")
     pl.add_argument("--protocol", default=None, help="with --validate: the shake test's protocol (default "
                                                      "dexgraspbench)")
+    pl.add_argument("--no-relax-failures", action="store_true",
+                    help="with --validate: no second chance (failing grasps are not relaxed and tested again)")
     pl.add_argument("--json", action="store_true", help="print a JSON summary")
     _add_progress(pl)
     pl.set_defaults(func=_cmd_plan)

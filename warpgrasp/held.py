@@ -96,6 +96,8 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
                        object_collision=report.object_collision)
     relaxed = np.zeros(len(grasps))
     retry = np.flatnonzero(~(gate & (held == 1.0)))
+    if relax_failures:
+        summary.update(num_relaxed=int(len(retry)), num_relaxed_simulated=0, num_relaxed_held=0)
     if relax_failures and len(retry):
         t = time.perf_counter()
         pose, _ = relax_joints(hand, obj, grasps.pose[retry], options=sopt)
