@@ -130,10 +130,9 @@ def main(run=run, columns=COLUMNS, doc=__doc__, num=12, threads=1, name="quality
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=threads, help="MuJoCo C threads (0 = all cores)")
     p.add_argument("--name", default=name, help="result file prefix")
-    for flag, kw in flags:
-        p.add_argument(flag, **kw)
+    dests = [p.add_argument(flag, **kw).dest for flag, kw in flags]
     a = p.parse_args()
-    extra = {flag.lstrip("-").replace("-", "_"): getattr(a, flag.lstrip("-").replace("-", "_")) for flag, _ in flags}
+    extra = {k: getattr(a, k) for k in dests}
     rows, per_grasp, sim = run(a.device, a.hands, a.objects, a.num, a.seed, a.threads, **extra)
     print(markdown(rows, columns))
     import warpgrasp as wg

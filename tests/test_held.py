@@ -62,6 +62,8 @@ def test_second_chance_relaxes_the_sunk_grasp_out_of_the_cube(jaw, cube, crafted
     assert abs(g.pose[r, 9] - HALF) < 2e-3  # back at the face (it started 1 cm inside)
     assert g.penetration_mm[r] <= wg.PlanOptions().max_penetration_mm
     assert g.valid[r] and g.terms["gate"][r] == 1.0 and g.terms["held"][r] == 1.0
+    rule = assemble_grasps(jaw, cube, g.pose[r:r + 1], wg.PlanOptions()).valid[0]  # the rule on the relaxed pose
+    assert g.terms["rule_valid"][r] == float(rule)
     far = int(np.flatnonzero(g.pose[:, 2] < -TCP_Z - 0.01)[0])
     assert not g.valid[far] and g.terms["relaxed"][far] == 0.0 and g.terms["held"][far] == 0.0
     assert g.valid.sum() == 2

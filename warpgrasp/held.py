@@ -87,7 +87,6 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
     opt = options or PlanOptions()
     sopt = sim_options or SimOptions()
     grasps = plan(hand, obj, num_grasps, seed=seed, options=opt, progress=progress)
-    rule_valid = np.asarray(grasps.valid, dtype=np.float64)
     gate, held, report = _gate_and_test(hand, obj, grasps, opt, sopt, progress)
     summary = {"protocol": sopt.protocol, "num_simulated": int(gate.sum()), "num_held": 0, "seconds": 0.0}
     if report is not None:
@@ -104,15 +103,15 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
         again = assemble_grasps(hand, obj, pose, opt)  # in retry's order
         gate_r, held_r, _ = _gate_and_test(hand, obj, again, opt, sopt, progress)
         won = gate_r & (held_r == 1.0)
-        if won.any():
+        if won.any():  # the relaxed grasp replaces the planned one, its rule verdict (valid) included
             rows = retry[won]
             grasps = _replace_rows(grasps, rows, again.subset(np.flatnonzero(won)))
             gate[rows], held[rows], relaxed[rows] = True, 1.0, 1.0
-            rule_valid[rows] = np.asarray(again.valid, dtype=np.float64)[won]
-        summary.update(num_relaxed=int(len(retry)), num_relaxed_simulated=int(gate_r.sum()),
-                       num_relaxed_held=int(won.sum()), num_held=summary["num_held"] + int(won.sum()),
+        summary.update(num_relaxed_simulated=int(gate_r.sum()), num_relaxed_held=int(won.sum()),
+                       num_held=summary["num_held"] + int(won.sum()),
                        seconds=summary["seconds"] + time.perf_counter() - t)
-    terms = dict(grasps.terms, rule_valid=rule_valid, gate=gate.astype(np.float64), held=held, relaxed=relaxed)
+    terms = dict(grasps.terms, rule_valid=np.asarray(grasps.valid, dtype=np.float64), gate=gate.astype(np.float64),
+                 held=held, relaxed=relaxed)
     out = Grasps(grasps.hand_name, grasps.dof_names, grasps.pose, grasps.energy, terms, grasps.penetration_mm,
                  grasps.contact_count, gate & (held == 1.0), grasps.pregrasp, grasps.squeeze,
                  dict(grasps.metadata, valid_rule="shake", validation=summary))
