@@ -40,11 +40,12 @@ def check_timer():
         s = stats[key]
         s["calls"], s["poses"], s["seconds"] = s["calls"] + 1, s["poses"] + n, s["seconds"] + time.perf_counter() - t
 
-    def timed_measure(hand, obj, pose, opt, depths=True):
+    def timed_measure(hand, obj, pose, opt, **kw):
         caller = traceback.extract_stack()[-2]
         t = time.perf_counter()
-        out = measure(hand, obj, pose, opt, depths=depths)
-        record(f"measure {os.path.basename(caller.filename)}:{caller.lineno} depths={depths}", len(pose), t)
+        out = measure(hand, obj, pose, opt, **kw)
+        flags = " ".join(f"{k}={v}" for k, v in sorted(kw.items()))
+        record(f"measure {os.path.basename(caller.filename)}:{caller.lineno} {flags}".rstrip(), len(pose), t)
         return out
 
     def timed_penetration(hand, obj, pose, opt):
