@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 HANDS = ["parallel_jaw", "barrett", "schunk_svh", "allegro", "shadow", "robotiq3f", "ezgripper", "leap"]
 SPEC_KEYS = {"description", "palm_link", "approach_axis", "palm_offset", "open_pose", "closed_pose",
              "contact_links", "surface_samples_per_link", "collision_exceptions", "barrier"}
-OPTIONAL_SPEC_KEYS = {"seed_spread"}  # only where measurement chose a value for that hand
+OPTIONAL_SPEC_KEYS = {"seed_spread", "seed_narrow_roll"}  # only where measurement chose a value for that hand
 FK_TOL = 1e-6  # m
 
 # yourdfpy 0.0.60 calls trimesh's deprecated Scene.dump while building the scene graph

@@ -1,6 +1,8 @@
 """Seed pre-shapes (PlanOptions.seed_preshape): joints start part of the way from open toward closed; 0 keeps the
 open-hand seeds and the random stream of before."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -72,6 +74,32 @@ def test_spread_draws_only_spread_joints_across_their_range(cube):
 def test_spread_outside_zero_one_is_refused():
     with pytest.raises(OptionsError, match="seed_spread"):
         wg.PlanOptions(seed_spread=-0.1)
+    with pytest.raises(OptionsError, match="seed_narrow_roll"):
+        wg.PlanOptions(seed_narrow_roll=1.5)
+
+
+def test_seed_shares_default_to_the_hand_spec(tmp_path):
+    """PlanOptions' seed_spread / seed_narrow_roll None take the hand spec's values (Barrett spread 1, Shadow narrow
+    roll 1, others 0); a number overrides the spec; a spec value outside [0, 1] is refused when loading."""
+    import shutil
+
+    from warpgrasp.errors import HandSpecError
+    from warpgrasp.seeds import seed_options
+
+    want = {"barrett": (1.0, 0.0), "shadow": (0.0, 1.0), "allegro": (0.0, 0.0), "leap": (0.0, 0.0)}
+    for name, (spread, narrow) in want.items():
+        hand = wg.load_hand(name, device="cpu")
+        got = seed_options(hand, wg.PlanOptions())
+        assert (got["spread"], got["narrow_roll"]) == (spread, narrow), name
+        got = seed_options(hand, wg.PlanOptions(seed_spread=0.5, seed_narrow_roll=0.25))
+        assert (got["spread"], got["narrow_roll"]) == (0.5, 0.25), name
+    src = os.path.dirname(wg.load_hand("shadow", device="cpu").description_path)
+    dst = tmp_path / "shadow"
+    shutil.copytree(src, dst)
+    spec = (dst / "spec.yaml").read_text().replace("seed_narrow_roll: 1.0", "seed_narrow_roll: 2.0")
+    (dst / "spec.yaml").write_text(spec)
+    with pytest.raises(HandSpecError, match="seed_narrow_roll"):
+        wg.load_hand(str(dst), device="cpu")
 
 
 def test_closing_axis_runs_across_the_palm_to_the_opposing_finger():

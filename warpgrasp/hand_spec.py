@@ -18,7 +18,7 @@ __all__ = ["HandSpec", "read_spec", "infer_spec", "SPEC_KEYS"]
 SPEC_KEYS = {
     "description", "palm_link", "approach_axis", "palm_offset", "open_pose", "closed_pose", "contact_links",
     "surface_samples_per_link", "collision_samples_per_link", "check_samples_per_link", "collision_exceptions", "barrier", "name",
-    "seed_spread",
+    "seed_spread", "seed_narrow_roll",
 }
 
 
@@ -40,6 +40,7 @@ class HandSpec:
     object_threshold: float = 0.005  # m, d_hat of the hand-object collision barrier
     self_threshold: float = 0.002  # m, d_hat of the finger self-collision barrier
     seed_spread: float = 0.0  # the planner's default PlanOptions.seed_spread for this hand (seeds.spread_joints)
+    seed_narrow_roll: float = 0.0  # the planner's default PlanOptions.seed_narrow_roll for this hand
     name: str = ""
     inferred: tuple = field(default=())  # names of fields that were guessed, not read
 
@@ -114,16 +115,19 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
         if not 1 <= n <= 4096:
             raise HandSpecError(f"{source}: {key} must be between 1 and 4096; got {n}")
         counts[key] = n
-    spread = raw.get("seed_spread", HandSpec.seed_spread)
-    if isinstance(spread, bool) or not isinstance(spread, (int, float)) or not 0 <= spread <= 1:
-        raise HandSpecError(f"{source}: seed_spread must be a number within [0, 1]; got {spread!r}")
+    shares = {}
+    for key in ("seed_spread", "seed_narrow_roll"):
+        value = raw.get(key, getattr(HandSpec, key))
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+            raise HandSpecError(f"{source}: {key} must be a number within [0, 1]; got {value!r}")
+        shares[key] = float(value)
     return HandSpec(
         description=desc.path, palm_link=palm, approach_axis=tuple(axis.tolist()), palm_offset=offset,
         open_pose=poses["open_pose"], closed_pose=poses["closed_pose"], contact_links=contact,
         collision_exceptions=exceptions,
         object_threshold=float(barrier.get("object_threshold", HandSpec.object_threshold)),
         self_threshold=float(barrier.get("self_threshold", HandSpec.self_threshold)),
-        seed_spread=float(spread), name=str(raw.get("name") or desc.name), inferred=tuple(inferred), **counts,
+        name=str(raw.get("name") or desc.name), inferred=tuple(inferred), **counts, **shares,
     )
 
 

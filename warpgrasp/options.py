@@ -56,8 +56,9 @@ class PlanOptions(Options):
     seed_spread: float | None = None  # seeds' spread joints (seeds.spread_joints: abduction, finger spread, thumb
     # rotation) start uniform over this share of their range on each side of open (1: the whole range; 0: open).
     # None: the hand spec's seed_spread (Barrett 1, others 0; measured in bench/plan_variants.py, see README)
-    seed_narrow_roll: float = 0.0  # share of seeds whose roll puts the hand's closing axis (seeds.closing_axis)
-    # across the object's narrow side (seeds.narrow_axes) instead of a random roll (0: the paper's random rolls)
+    seed_narrow_roll: float | None = None  # share of seeds whose roll puts the hand's closing axis
+    # (seeds.closing_axis) across the object's narrow side (seeds.narrow_axes) instead of a random roll (0: the
+    # paper's random rolls). None: the hand spec's seed_narrow_roll (Shadow 1, others 0; README "Thumb pre-shape")
     # final check. The rule (warpgrasp.checks.is_valid, issue 16) follows the strict shake test
     # (warpgrasp.sim protocol "dexgraspbench" = DexGraspBench, DGB); LEGACY_CHECK gives back the rule before it.
     contact_distance: float = 0.001  # m: a link touches the object within this (issue 16: <= 1 mm; was 5 mm)
@@ -127,7 +128,7 @@ class PlanOptions(Options):
     field_coarse_spacing: float = 0.005  # m, coarse grid out to match_max_distance (far pull only)
 
     def __post_init__(self):
-        check_numbers(self, skip=("squeeze_mode", "seed_spread"))  # cuda_graph is a bool: bools pass as numbers here
+        check_numbers(self, skip=("squeeze_mode", "seed_spread", "seed_narrow_roll"))  # cuda_graph is a bool: bools pass as numbers here
         if self.squeeze_mode not in SQUEEZE_MODES:
             raise OptionsError(f"PlanOptions.squeeze_mode must be one of {SQUEEZE_MODES}, got {self.squeeze_mode!r}")
         check_positive(self, ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint",
@@ -138,11 +139,13 @@ class PlanOptions(Options):
                               "squeeze_contact_distance", "squeeze_cone_edges"])
         check_within(self, ["squeeze_refine_reach", "depenetrate_reach", "fc_nearest_fraction", "joint_margin_fraction",
                             "squeeze_fraction",
-                            "pregrasp_open_fraction", "squeeze_friction_share", "seed_preshape", "seed_narrow_roll"])
-        if self.seed_spread is not None:
-            if isinstance(self.seed_spread, bool) or not isinstance(self.seed_spread, (int, float)):
-                raise OptionsError(f"PlanOptions.seed_spread must be a number or None, got {self.seed_spread!r}")
-            check_within(self, ["seed_spread"])
+                            "pregrasp_open_fraction", "squeeze_friction_share", "seed_preshape"])
+        for name in ("seed_spread", "seed_narrow_roll"):  # None: the hand spec's value
+            value = getattr(self, name)
+            if value is not None:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise OptionsError(f"PlanOptions.{name} must be a number or None, got {value!r}")
+                check_within(self, [name])
         check_nonnegative(self, ["torsional_friction", "joint_slack", "prismatic_slack", "min_contact_fingers",
                                  "min_wrench_resistance", "max_approach_penetration_mm", "squeeze_refine_steps", "squeeze_refine_bisections",
                                  "squeeze_refine_penetration_mm", "depenetrate_steps",

@@ -86,11 +86,12 @@ def narrow_axes(points: np.ndarray, approach: np.ndarray):
 
 
 def seed_options(hand, opt) -> dict:
-    """seed_poses' keyword arguments from PlanOptions: tilt, pre-shape, spread (the hand spec's seed_spread where
-    PlanOptions.seed_spread is None) and narrow roll."""
+    """seed_poses' keyword arguments from PlanOptions: tilt, pre-shape, spread and narrow roll (the hand spec's
+    seed_spread / seed_narrow_roll where the PlanOptions field is None)."""
     spread = hand.spec.seed_spread if opt.seed_spread is None else opt.seed_spread
+    narrow = hand.spec.seed_narrow_roll if opt.seed_narrow_roll is None else opt.seed_narrow_roll
     return dict(tilt_deg=opt.seed_tilt_deg, preshape=opt.seed_preshape, spread=float(spread),
-                narrow_roll=opt.seed_narrow_roll)
+                narrow_roll=float(narrow))
 
 
 def seed_poses(hand, points: np.ndarray, normals: np.ndarray, count: int, rng: np.random.Generator,

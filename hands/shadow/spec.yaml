@@ -62,3 +62,8 @@ surface_samples_per_link: 32
 collision_exceptions:
   - [palm, thproximal]   # thumb proximal box sits in the palm's thenar corner in every pose
 barrier: {object_threshold: 0.005, self_threshold: 0.002}
+# every seed rolled so that the thumb closes across the object's narrow side (PlanOptions.seed_narrow_roll = None
+# takes this): measured with the thumb pre-shape above, every planned grasp shake-tested (bench/plan_variants.py,
+# bench/results/plan-variants-shadow-thumb-narrow-roll-*-cpu-2026-12-17.json): held 55 -> 63 of 96 on the 4
+# selection objects, 63 -> 69 of 96 on 4 untuned ones
+seed_narrow_roll: 1.0
