@@ -80,7 +80,8 @@ def test_spread_outside_zero_one_is_refused():
 
 def test_seed_shares_default_to_the_hand_spec(tmp_path):
     """PlanOptions' seed_spread / seed_narrow_roll None take the hand spec's values (Barrett spread 1, Shadow narrow
-    roll 1, others 0); a number overrides the spec; a spec value outside [0, 1] is refused when loading."""
+    roll 1, others 0; a hand with no spec narrow roll 1); a number overrides the spec; a spec value outside [0, 1] is
+    refused when loading."""
     import shutil
 
     from warpgrasp.errors import HandSpecError
@@ -93,6 +94,16 @@ def test_seed_shares_default_to_the_hand_spec(tmp_path):
         assert (got["spread"], got["narrow_roll"]) == (spread, narrow), name
         got = seed_options(hand, wg.PlanOptions(seed_spread=0.5, seed_narrow_roll=0.25))
         assert (got["spread"], got["narrow_roll"]) == (0.5, 0.25), name
+    from conftest import panda_urdf
+
+    if panda_urdf() is not None:  # a hand with no spec at all: every seed rolled (hand_spec.NO_SPEC_NARROW_ROLL)
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            panda = wg.load_hand(panda_urdf(), device="cpu")
+        assert seed_options(panda, wg.PlanOptions())["narrow_roll"] == 1.0
+        assert seed_options(panda, wg.PlanOptions(seed_narrow_roll=0.0))["narrow_roll"] == 0.0
     src = os.path.dirname(wg.load_hand("shadow", device="cpu").description_path)
     dst = tmp_path / "shadow"
     shutil.copytree(src, dst)

@@ -116,8 +116,8 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
             raise HandSpecError(f"{source}: {key} must be between 1 and 4096; got {n}")
         counts[key] = n
     shares = {}
-    for key in ("seed_spread", "seed_narrow_roll"):
-        value = raw.get(key, getattr(HandSpec, key))
+    for key in ("seed_spread", "seed_narrow_roll"):  # a hand with no spec at all takes infer_spec's (measured) shares
+        value = raw.get(key, getattr(guess if not raw else HandSpec, key))
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
             raise HandSpecError(f"{source}: {key} must be a number within [0, 1]; got {value!r}")
         shares[key] = float(value)
@@ -131,6 +131,12 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
     )
 
 
+# seeds of a hand with no spec all rolled across the object's narrow side: measured on the two third-party hands
+# (bench/plan_variants.py, bench/results/plan-variants-third-party-narrow-roll-*-cpu-2026-12-17.json), held 64 of 180
+# -> 77 of 171 planned on the selection objects and 91 of 184 -> 101 of 181 on 4 untuned ones
+NO_SPEC_NARROW_ROLL = 1.0
+
+
 def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
     """Sensible defaults for a hand without spec.yaml, from its kinematics alone.
 
@@ -138,7 +144,8 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
     from the palm's geometry centre to the fingertip centroid at mid-range; closed: for each joint the limit
     that brings the fingertips' geometry centres nearest a point in front of the palm, open: the other limit
     (pulled 10% into the range), except a finger's abduction joints (spreading_joints), open and closed at mid-range;
-    contact links: every link with geometry below the palm, plus the palm.
+    contact links: every link with geometry below the palm, plus the palm; seeds: all rolled across the object's narrow
+    side (NO_SPEC_NARROW_ROLL).
     """
     from .hand_geometry import link_fk_numpy, shape_centres
 
@@ -198,6 +205,7 @@ def infer_spec(desc, dof_names, lower, upper) -> HandSpec:
         description=desc.path, palm_link=desc.link_names[palm], approach_axis=tuple(approach.tolist()),
         palm_offset=(0.02, float(0.02 + 0.6 * extent)), open_pose=opened, closed_pose=closed,
         contact_links=contact, name=desc.name,
+        seed_narrow_roll=NO_SPEC_NARROW_ROLL,
     )
 
 
