@@ -36,9 +36,8 @@ def collider_gap_mm(obj, parts, samples_per_part=2000, seed=0):
     for j, h in enumerate(hulls):  # convex: inside = on the inner side of every face plane
         signed = np.einsum("pfk,fk->pf", pts[:, None, :] - h.triangles[None, :, 0], h.face_normals)
         covered |= (owner != j) & np.all(signed < 5e-4, axis=1)
-    inside = covered
     mesh = trimesh.Trimesh(np.asarray(obj.vertices), np.asarray(obj.faces), process=False)
-    _, dist, _ = trimesh.proximity.closest_point(mesh, pts[~inside])
+    _, dist, _ = trimesh.proximity.closest_point(mesh, pts[~covered])
     return [float(1e3 * v) for v in np.percentile(dist, [50, 90, 99, 100])]
 
 

@@ -80,3 +80,24 @@ def test_every_options_class_shares_the_base():
         with pytest.raises(OptionsError, match=f"unknown {cls.__name__} fields"):
             cls().replace(no_such_field=1)
         assert cls(**cls().to_dict()) == cls()
+
+
+def test_grasps_replace_rows_takes_only_those_rows():
+    """Grasps.replace_rows: the named rows come from the other grasps in every field and shared term, the rest and
+    the metadata stay; the original is not modified; a term the other lacks is dropped."""
+    from warpgrasp.grasps import Grasps
+
+    def grasps(n, fill, terms):
+        return Grasps("h", ("j",), np.full((n, 10), fill), np.full(n, fill), {t: np.full(n, fill) for t in terms},
+                      np.full(n, fill), np.full(n, int(fill)), np.full(n, fill > 0), np.full((n, 10), fill),
+                      np.full((n, 10), fill), {"k": 1})
+
+    base, other = grasps(4, 0.0, ("a", "b")), grasps(2, 7.0, ("a",))
+    out = base.replace_rows(np.array([3, 1]), other)
+    for field in ("pose", "energy", "penetration_mm", "contact_count", "valid", "pregrasp", "squeeze"):
+        got = np.asarray(getattr(out, field), float).reshape(4, -1)[:, 0]
+        want = np.array([0, 7, 0, 7]) * (1 if field != "valid" else 1 / 7)
+        np.testing.assert_array_equal(got, want, err_msg=field)
+        assert not np.asarray(getattr(base, field)).any(), field
+    np.testing.assert_array_equal(out.terms["a"], [0, 7, 0, 7])
+    assert set(out.terms) == {"a"} and out.metadata == {"k": 1}

@@ -76,6 +76,22 @@ class Grasps:
                       pick(self.contact_count), pick(self.valid), pick(self.pregrasp), pick(self.squeeze),
                       dict(self.metadata))
 
+    def replace_rows(self, rows, other: "Grasps") -> "Grasps":
+        """These grasps with rows `rows` (index array) taken from `other` (one grasp per row); the metadata stays
+        this one's, terms that `other` lacks are dropped."""
+        def put(a, b):
+            if a is None:
+                return None
+            a = np.array(a, copy=True)
+            a[rows] = b
+            return a
+
+        terms = {k: put(v, other.terms[k]) for k, v in self.terms.items() if k in other.terms}
+        return Grasps(self.hand_name, self.dof_names, put(self.pose, other.pose), put(self.energy, other.energy),
+                      terms, put(self.penetration_mm, other.penetration_mm),
+                      put(self.contact_count, other.contact_count), put(self.valid, other.valid),
+                      put(self.pregrasp, other.pregrasp), put(self.squeeze, other.squeeze), dict(self.metadata))
+
     def valid_only(self) -> "Grasps":
         return self if self.valid is None else self.subset(np.flatnonzero(self.valid))
 

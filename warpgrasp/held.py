@@ -54,22 +54,6 @@ def _gate_and_test(hand, obj, grasps: Grasps, opt, sopt, progress):
     return gate, held, report
 
 
-def _replace_rows(grasps: Grasps, rows: np.ndarray, new: Grasps) -> Grasps:
-    """grasps with rows `rows` taken from `new` (same length as rows; same terms)."""
-    def put(a, b):
-        if a is None:
-            return None
-        a = np.array(a, copy=True)
-        a[rows] = b
-        return a
-
-    terms = {k: put(v, new.terms[k]) for k, v in grasps.terms.items() if k in new.terms}
-    return Grasps(grasps.hand_name, grasps.dof_names, put(grasps.pose, new.pose), put(grasps.energy, new.energy),
-                  terms, put(grasps.penetration_mm, new.penetration_mm), put(grasps.contact_count, new.contact_count),
-                  put(grasps.valid, new.valid), put(grasps.pregrasp, new.pregrasp), put(grasps.squeeze, new.squeeze),
-                  grasps.metadata)
-
-
 def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | None = None, sim_options=None,
               progress: bool = False, relax_failures: bool = True) -> Grasps:
     """plan() + the shake test on every grasp that passes the geometric gate. Returns all planned grasps, valid
@@ -105,7 +89,7 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
         won = gate_r & (held_r == 1.0)
         if won.any():  # the relaxed grasp replaces the planned one, its rule verdict (valid) included
             rows = retry[won]
-            grasps = _replace_rows(grasps, rows, again.subset(np.flatnonzero(won)))
+            grasps = grasps.replace_rows(rows, again.subset(np.flatnonzero(won)))
             gate[rows], held[rows], relaxed[rows] = True, 1.0, 1.0
         summary.update(num_relaxed_simulated=int(gate_r.sum()), num_relaxed_held=int(won.sum()),
                        num_held=summary["num_held"] + int(won.sum()),

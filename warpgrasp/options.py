@@ -128,7 +128,8 @@ class PlanOptions(Options):
     field_coarse_spacing: float = 0.005  # m, coarse grid out to match_max_distance (far pull only)
 
     def __post_init__(self):
-        check_numbers(self, skip=("squeeze_mode", "seed_spread", "seed_narrow_roll"))  # cuda_graph is a bool: bools pass as numbers here
+        # cuda_graph is a bool: bools pass as numbers here
+        check_numbers(self, skip=("squeeze_mode", "seed_spread", "seed_narrow_roll"))
         if self.squeeze_mode not in SQUEEZE_MODES:
             raise OptionsError(f"PlanOptions.squeeze_mode must be one of {SQUEEZE_MODES}, got {self.squeeze_mode!r}")
         check_positive(self, ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint",

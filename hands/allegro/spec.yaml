@@ -20,7 +20,7 @@ open_pose:
   joint_10.0: 0.0
   joint_11.0: 0.0
   joint_12.0: 0.9     # thumb turned part way in front of the palm (limits 0.263..1.396)
-  joint_13.0: 0.6     # the straight thumb twisted about its length: it curls toward the middle finger; measured, README "Thumb pre-shape"
+  joint_13.0: 0.6     # straight thumb twisted about its length, curls toward the middle finger (README)
   joint_14.0: 0.0
   joint_15.0: 0.0
 closed_pose:   # a fist, thumb across below the fingers

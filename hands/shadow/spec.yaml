@@ -24,7 +24,7 @@ open_pose:
   LFJ3: 0.0
   LFJ2: 0.0
   LFJ1: 0.0
-  THJ5: -0.5    # thumb swung out, away from the index finger (tip 13 mm farther out): a wider opening; measured, README "Thumb pre-shape"
+  THJ5: -0.5    # thumb swung out, away from the index finger (tip 13 mm farther out); README "Thumb pre-shape"
   THJ4: 0.6     # thumb part way in front of the palm, straight
   THJ3: 0.0
   THJ2: 0.0
