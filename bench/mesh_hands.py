@@ -58,6 +58,8 @@ def load_variant(path: str, variant: str, device: str):
             return _build(boxed(read_description(path)), {}, path, device)
         return wg.load_hand(path, device=device, mesh_grids=variant == "mesh, grids")
 
+VARIANTS = ("mesh, BVH", "mesh, grids", "boxes")
+
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -67,6 +69,8 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rounds", type=int, default=3, help="timed plans per variant, interleaved; the best is the row")
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS,
+                   help="hand forms to time (the ratio needs 'boxes')")
     p.add_argument("--out", default="mesh-hands")
     args = p.parse_args(argv)
 
@@ -77,7 +81,7 @@ def main(argv=None) -> int:
 
     obj = quiet_object(args.object, args.device)
     rows, written = [], None
-    variants = ("mesh, BVH", "mesh, grids", "boxes")
+    variants = [v for v in VARIANTS if v in args.variants]
     for path in args.hands or default_hands():
         hands, load_s, seconds, grasps = {}, {}, {v: [] for v in variants}, {}
         for variant in variants:
@@ -100,8 +104,8 @@ def main(argv=None) -> int:
                          "plan_s_all": seconds[variant], "grasps_per_s": args.batch / sec,
                          "valid": int(g.valid.sum())})
             print({k: v for k, v in rows[-1].items()}, file=sys.stderr, flush=True)
-        base = next(r for r in rows[-3:] if r["variant"] == "boxes")
-        for r in rows[-3:]:
+        base = next(r for r in rows[-len(variants):] if r["variant"] == "boxes")
+        for r in rows[-len(variants):]:
             r["cost_vs_boxes"] = r["plan_s"] / base["plan_s"]
         written = save(args.out, args.device, {"machine": machine(args.device), "args": vars(args), "rows": rows})
     print(markdown(rows, ["hand", "variant", "dof", "batch", "plan_s", "grasps_per_s", "valid", "cost_vs_boxes"]))

@@ -164,7 +164,12 @@ def main(argv=None) -> int:
             obj = wg.load_object(object_path(obj_name), device=device)
             t = time.perf_counter()
             if args.population == "valid":
-                g = planned_valid(hand, obj, args.grasps, args.seed, batch=args.plan_batch)
+                try:
+                    g = planned_valid(hand, obj, args.grasps, args.seed, batch=args.plan_batch)
+                except RuntimeError as e:  # one pair without valid grasps must not end a long GPU run
+                    print(f"{hand_name} / {obj.name}: skipped, {e}", file=sys.stderr)
+                    info.setdefault("pairs_without_valid_grasps", []).append([hand_name, obj.name])
+                    continue
             else:
                 g = wg.plan(hand, obj, args.grasps, seed=args.seed)
             gt = tile_grasps(g, args.tile) if cuda else g
