@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import machine, markdown, package_files, quiet_object, save  # noqa: E402
+from common import machine, markdown, package_files, parse_changes, quiet_object, save  # noqa: E402
 
 
 def default_hands() -> list:
@@ -71,6 +71,7 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=3, help="timed plans per variant, interleaved; the best is the row")
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS,
                    help="hand forms to time (the ratio needs 'boxes')")
+    p.add_argument("--plan", default="", help="PlanOptions changes of every plan, e.g. 'seed_narrow_roll=0'")
     p.add_argument("--out", default="mesh-hands")
     args = p.parse_args(argv)
 
@@ -80,6 +81,7 @@ def main(argv=None) -> int:
     import warpgrasp as wg
 
     obj = quiet_object(args.object, args.device)
+    options = wg.PlanOptions().replace(**parse_changes(args.plan))
     rows, written = [], None
     variants = [v for v in VARIANTS if v in args.variants]
     for path in args.hands or default_hands():
@@ -88,11 +90,11 @@ def main(argv=None) -> int:
             t = time.perf_counter()
             hands[variant] = load_variant(path, variant, args.device)
             load_s[variant] = time.perf_counter() - t
-            wg.plan(hands[variant], obj, args.batch, seed=args.seed)  # compile
+            wg.plan(hands[variant], obj, args.batch, seed=args.seed, options=options)  # compile
         for _ in range(args.rounds):  # the variants interleaved, so that all see the same machine load
             for variant in variants:
                 t = time.perf_counter()
-                grasps[variant] = wg.plan(hands[variant], obj, args.batch, seed=args.seed)
+                grasps[variant] = wg.plan(hands[variant], obj, args.batch, seed=args.seed, options=options)
                 seconds[variant].append(time.perf_counter() - t)
         for variant in variants:
             hand, g, sec = hands[variant], grasps[variant], min(seconds[variant])
