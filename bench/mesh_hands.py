@@ -58,6 +58,7 @@ def load_variant(path: str, variant: str, device: str):
             return _build(boxed(read_description(path)), {}, path, device)
         return wg.load_hand(path, device=device, mesh_grids=variant == "mesh, grids")
 
+
 VARIANTS = ("mesh, BVH", "mesh, grids", "boxes")
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -14,6 +14,8 @@ from .io import atomic_write, json_default  # atomic_write re-exported: older ca
 __all__ = ["Grasps"]
 
 FORMAT_VERSION = 1
+# the per-grasp arrays (one row per grasp) besides terms; subset and replace_rows map every one of them
+ROW_FIELDS = ("pose", "energy", "penetration_mm", "contact_count", "valid", "pregrasp", "squeeze")
 
 
 @dataclass
@@ -71,10 +73,8 @@ class Grasps:
         def pick(a):
             return None if a is None else np.asarray(a)[index]
 
-        return Grasps(self.hand_name, self.dof_names, self.pose[index], pick(self.energy),
-                      {k: pick(v) for k, v in self.terms.items()}, pick(self.penetration_mm),
-                      pick(self.contact_count), pick(self.valid), pick(self.pregrasp), pick(self.squeeze),
-                      dict(self.metadata))
+        return replace(self, terms={k: pick(v) for k, v in self.terms.items()}, metadata=dict(self.metadata),
+                       **{f: pick(getattr(self, f)) for f in ROW_FIELDS})
 
     def replace_rows(self, rows, other: "Grasps") -> "Grasps":
         """These grasps with rows `rows` (index array) taken from `other` (one grasp per row); the metadata stays
@@ -87,10 +87,8 @@ class Grasps:
             return a
 
         terms = {k: put(v, other.terms[k]) for k, v in self.terms.items() if k in other.terms}
-        return Grasps(self.hand_name, self.dof_names, put(self.pose, other.pose), put(self.energy, other.energy),
-                      terms, put(self.penetration_mm, other.penetration_mm),
-                      put(self.contact_count, other.contact_count), put(self.valid, other.valid),
-                      put(self.pregrasp, other.pregrasp), put(self.squeeze, other.squeeze), dict(self.metadata))
+        return replace(self, terms=terms, metadata=dict(self.metadata),
+                       **{f: put(getattr(self, f), getattr(other, f)) for f in ROW_FIELDS})
 
     def valid_only(self) -> "Grasps":
         return self if self.valid is None else self.subset(np.flatnonzero(self.valid))

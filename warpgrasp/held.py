@@ -22,6 +22,8 @@ again; where the relaxed grasp passes, it replaces the planned one (terms["relax
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .checks import assemble_grasps, within_penetration_limits
@@ -96,7 +98,6 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
                        seconds=summary["seconds"] + time.perf_counter() - t)
     terms = dict(grasps.terms, rule_valid=np.asarray(grasps.valid, dtype=np.float64), gate=gate.astype(np.float64),
                  held=held, relaxed=relaxed)
-    out = Grasps(grasps.hand_name, grasps.dof_names, grasps.pose, grasps.energy, terms, grasps.penetration_mm,
-                 grasps.contact_count, gate & (held == 1.0), grasps.pregrasp, grasps.squeeze,
-                 dict(grasps.metadata, valid_rule="shake", validation=summary))
+    out = dataclasses.replace(grasps, terms=terms, valid=gate & (held == 1.0),
+                              metadata=dict(grasps.metadata, valid_rule="shake", validation=summary))
     return out.sorted()
