@@ -257,3 +257,32 @@ def test_default_options_are_the_measured_remedy():
     assert chosen["diversity_std"] > 10 * paper["diversity_std"]
     assert chosen["recon_attn_rmse"] < 0.8 * paper["recon_attn_rmse"]
     assert chosen["gt_to_nearest_sample_l1"] == min(r["gt_to_nearest_sample_l1"] for r in rows.values())
+
+
+def test_points_option_trains_on_the_first_samples_and_evaluates_on_all(data4, tmp_path, capsys):
+    """train-cvae --points N: the model trains on each object's first N (farthest-point) samples, records N, still
+    samples maps on every point, --evaluate scores all of them, and cvae-card finds the training data again."""
+    from warpgrasp.cvae import cli
+
+    sub = data4.first_points(64)
+    assert sub.points.shape == (4, 64, 3) and sub.maps.shape == (8, 64)
+    assert np.array_equal(sub.maps, data4.maps[:, :64]) and sub.hands == data4.hands
+    with pytest.raises(CVAEError, match="points"):
+        data4.first_points(N + 1)
+    root = str(tmp_path / "ds")
+    _write_dataset(root, data4.points, data4.normals, data4.maps, data4.object_index, data4.object_names,
+                   data4.hands)
+    out = str(tmp_path / "p.pt")
+    rc = cli.main(["train-cvae", "--data", root, "--out", out, "--epochs", "1", "--batch", "4", "--points", "64",
+                   "--test-objects", "c", "--evaluate", "--eval-k", "2", "--json"])
+    assert rc == 0
+    capsys.readouterr()
+    ck = read_checkpoint(out)
+    from warpgrasp.cvae.packs import load_training_data
+
+    trained_on = load_training_data(root).first_points(64)
+    assert ck["config"]["num_points"] == 64 and ck["train_args"]["data_fingerprint"] == trained_on.fingerprint()
+    maps = sample_contact_maps(out, (data4.points[2], data4.normals[2]), 2)
+    assert maps.shape == (2, N)
+    assert ck["evaluation"]["objects"]["c"]["num_gt_maps"] == 2
+    assert cli.main(["cvae-card", "--model", out, "--data", root, "--out", str(tmp_path / "C.md")]) == 0

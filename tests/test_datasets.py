@@ -26,7 +26,7 @@ SEED = 7
 
 
 def _generate(out, use_ray=False, hands=HANDS, objects=OBJECTS, **kw):
-    args = dict(per_object=4, seed=SEED, keep="all", plan_options=POPT, progress=False, device="cpu")
+    args = dict(per_object=4, seed=SEED, keep="all", plan_options=POPT, progress=False, device="cpu", planner="plan")
     args.update(kw)
     return wd.generate(hands, objects, out=str(out), use_ray=use_ray, **args)
 
@@ -191,7 +191,8 @@ def test_ray_missing_is_a_clear_error(monkeypatch, tmp_path):
 def test_sigkill_resume_and_verify(tmp_path):
     out = tmp_path / "ds"
     args = ["--hands", HANDS, "--objects", OBJECTS, "--per-object", "4", "--task-size", "2", "--out", str(out),
-            "--seed", str(SEED), "--steps", "10", "--keep", "all", "--device", "cpu", "--no-progress", "--json"]
+            "--seed", str(SEED), "--steps", "10", "--keep", "all", "--device", "cpu", "--planner", "plan", "--no-progress",
+            "--json"]
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-m", "warpgrasp.cli", "dataset", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -250,7 +251,7 @@ def test_sigkill_resume_and_verify(tmp_path):
     # an in-process rerun repairs both
     popt = wg.PlanOptions(outer_steps=1, inner_steps=10)
     s2 = wd.generate(HANDS, OBJECTS, 4, str(out), seed=SEED, task_size=2, keep="all", plan_options=popt,
-                     device="cpu", progress=False)
+                     device="cpu", progress=False, planner="plan")
     assert s2["complete"] and s2["planned_this_run"] == 4
     assert wd.verify(str(out)).ok
     assert hashlib.sha256(victim.read_bytes()).hexdigest() == victim_sha  # recomputed byte for byte
@@ -340,3 +341,26 @@ def test_protocol_and_backend_flags_reach_the_shards(tmp_path):
     assert m["options"]["sim"]["protocol"] == "gendexgrasp" and m["options"]["sim"]["backend"] == "mujoco_cpu"
     _, meta = read_npz(str(out / next(iter(m["shards"].values()))["file"]))
     assert meta["protocol"] == "gendexgrasp" and meta["backend"] == "mujoco_cpu"
+
+
+def test_held_planner_keeps_what_plan_held_kept(tmp_path):
+    """The default planner: a task's shard holds exactly plan_held's valid grasps for the task's seed, with the
+    shake test's per-grasp verdicts, and counts success = valid; --relax belongs to the other planner."""
+    from warpgrasp.datasets.generate import task_seed
+    from warpgrasp.held import plan_held_with_report
+
+    popt = wg.PlanOptions(outer_steps=6, inner_steps=10)
+    out = tmp_path / "held"
+    s = wd.generate("parallel_jaw", "cube", 6, str(out), seed=0, keep="success", plan_options=popt,
+                    device="cpu", progress=False)
+    assert s["complete"] and s["planned"] == 6 and s["success"] == s["valid"] == s["kept"] > 0
+    shard = wd.open(str(out)).shards[0]
+    g, rows = plan_held_with_report(_cached("hand", "parallel_jaw", "cpu"), _cached("object", "cube", "cpu"), 6,
+                                    seed=task_seed(0, 0), options=popt)
+    keep = np.flatnonzero(g.valid)
+    assert np.allclose(shard["pose"], g.pose[keep]) and shard["success"].all()
+    assert np.allclose(shard["drift"], rows["drift"][keep]) and np.all(np.isfinite(shard["drift"]))
+    assert shard.meta["protocol"] == "dexgraspbench" and shard.meta["backend"] == "mujoco_cpu"
+    assert wd.open(str(out)).manifest["config"]["generation"]["planner"] == "held"
+    with pytest.raises(DatasetError, match="relax"):
+        wd.generate("parallel_jaw", "cube", 6, str(tmp_path / "x"), relax=True, progress=False, device="cpu")

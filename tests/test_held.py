@@ -10,7 +10,7 @@ import pytest
 import warpgrasp as wg
 from warpgrasp import held as held_module
 from warpgrasp.checks import assemble_grasps
-from warpgrasp.held import geometric_gate, plan_held
+from warpgrasp.held import SIM_ROW_FIELDS, geometric_gate, plan_held, plan_held_with_report
 from warpgrasp.sim import validate
 
 TCP_Z = 0.1034
@@ -83,3 +83,26 @@ def test_planned_valid_grasps_hold_when_tested_again(jaw, cube):
     assert g.valid.any()
     again = validate(jaw, cube, g.subset(np.flatnonzero(gate)))
     assert np.array_equal(again.success, held[gate] == 1.0)  # the shake test is deterministic
+
+
+def test_report_rows_are_the_tested_grasps_verdicts(jaw, cube, crafted, monkeypatch):
+    """plan_held_with_report's per-grasp rows are what validate() says of the returned grasps (the relaxed one's
+    from its second test), in the returned order; the grasp never simulated has none."""
+    monkeypatch.setattr(held_module, "plan", lambda *a, **k: crafted)
+    g, rows = plan_held_with_report(jaw, cube, 3)
+    assert set(rows) == set(SIM_ROW_FIELDS) and rows["drift"].shape == (3, 6)
+    assert np.array_equal(rows["success"], g.valid)
+    again = validate(jaw, cube, g)  # every returned grasp passes the gate here (the sunk one was relaxed)
+    assert g.terms["gate"].all()
+    for f in ("drift", "rotation", "settle_drift", "penetration_mm"):
+        assert np.allclose(rows[f], np.asarray(getattr(again, f)).reshape(rows[f].shape), atol=1e-9, equal_nan=True), f
+    assert np.array_equal(rows["contact_count"], again.contact_count)
+    assert np.array_equal(rows["success"], again.success)
+
+
+def test_rows_of_grasps_not_simulated_are_empty(jaw, cube, crafted, monkeypatch):
+    monkeypatch.setattr(held_module, "plan", lambda *a, **k: crafted)
+    g, rows = plan_held_with_report(jaw, cube, 3, relax_failures=False)
+    sunk = np.flatnonzero(g.terms["gate"] == 0.0)
+    assert len(sunk) == 1
+    assert np.isnan(rows["drift"][sunk]).all() and rows["contact_count"][sunk[0]] == -1 and not rows["success"][sunk[0]]

@@ -93,12 +93,16 @@ class Grasps:
     def valid_only(self) -> "Grasps":
         return self if self.valid is None else self.subset(np.flatnonzero(self.valid))
 
+    def sort_order(self) -> np.ndarray:
+        """Row order of sorted(): valid grasps first, each group by ascending energy (identity without energies)."""
+        if self.energy is None:
+            return np.arange(len(self))
+        key = self.energy if self.valid is None else np.where(self.valid, 0, 1) * 1e30 + np.nan_to_num(self.energy, nan=1e29)
+        return np.argsort(key, kind="stable")
+
     def sorted(self) -> "Grasps":
         """Valid grasps first, each group by ascending energy."""
-        if self.energy is None:
-            return self
-        key = self.energy if self.valid is None else np.where(self.valid, 0, 1) * 1e30 + np.nan_to_num(self.energy, nan=1e29)
-        return self.subset(np.argsort(key, kind="stable"))
+        return self if self.energy is None else self.subset(self.sort_order())
 
     def save(self, path: str) -> None:
         """Write `path` (.npz) atomically: arrays plus a JSON `metadata` entry."""

@@ -31,7 +31,10 @@ from .grasps import Grasps
 from .options import PlanOptions
 from .planner import plan
 
-__all__ = ["plan_held", "geometric_gate"]
+__all__ = ["plan_held", "plan_held_with_report", "geometric_gate", "SIM_ROW_FIELDS"]
+
+# per-grasp fields of a ValidationReport that plan_held_with_report carries over, each [B] or [B, 6]
+SIM_ROW_FIELDS = ("success", "drift", "rotation", "settle_drift", "contact_count", "penetration_mm")
 
 
 def geometric_gate(grasps: Grasps, options: PlanOptions) -> np.ndarray:
@@ -65,6 +68,14 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
     seconds; per-grasp detail: validate() the valid grasps again). sim_options: SimOptions (default: the strict
     default protocol). relax_failures: the second chance of the module docstring (terms gain "relaxed", 0 / 1;
     metadata["validation"] counts "num_relaxed_held" and includes the relaxation's seconds)."""
+    return plan_held_with_report(hand, obj, num_grasps, seed, options, sim_options, progress, relax_failures)[0]
+
+
+def plan_held_with_report(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | None = None,
+                          sim_options=None, progress: bool = False, relax_failures: bool = True):
+    """(plan_held's Grasps, rows): rows maps each SIM_ROW_FIELDS name to the shake test's per-grasp values in the
+    returned grasps' order (from the second chance where it replaced the grasp; NaN / False / -1 where not
+    simulated). Datasets store these beside the grasps without simulating them twice."""
     import time
 
     from .sim import SimOptions
@@ -74,6 +85,8 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
     sopt = sim_options or SimOptions()
     grasps = plan(hand, obj, num_grasps, seed=seed, options=opt, progress=progress)
     gate, held, report = _gate_and_test(hand, obj, grasps, opt, sopt, progress)
+    sim_rows = _empty_rows(len(grasps))
+    _fill_rows(sim_rows, np.flatnonzero(gate), report)
     summary = {"protocol": sopt.protocol, "num_simulated": int(gate.sum()), "num_held": 0, "seconds": 0.0}
     if report is not None:
         summary.update(backend=report.backend, device=report.device, num_held=int(report.num_success),
@@ -87,12 +100,15 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
         t = time.perf_counter()
         pose, _ = relax_joints(hand, obj, grasps.pose[retry], options=sopt)
         again = assemble_grasps(hand, obj, pose, opt)  # in retry's order
-        gate_r, held_r, _ = _gate_and_test(hand, obj, again, opt, sopt, progress)
+        gate_r, held_r, report_r = _gate_and_test(hand, obj, again, opt, sopt, progress)
         won = gate_r & (held_r == 1.0)
         if won.any():  # the relaxed grasp replaces the planned one, its rule verdict (valid) included
             rows = retry[won]
             grasps = grasps.replace_rows(rows, again.subset(np.flatnonzero(won)))
             gate[rows], held[rows], relaxed[rows] = True, 1.0, 1.0
+            simulated = np.flatnonzero(gate_r)  # report_r's rows, in again's order
+            at = {int(i): k for k, i in enumerate(simulated)}
+            _fill_rows(sim_rows, rows, report_r, [at[int(i)] for i in np.flatnonzero(won)])
         summary.update(num_relaxed_simulated=int(gate_r.sum()), num_relaxed_held=int(won.sum()),
                        num_held=summary["num_held"] + int(won.sum()),
                        seconds=summary["seconds"] + time.perf_counter() - t)
@@ -100,4 +116,21 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
                  held=held, relaxed=relaxed)
     out = dataclasses.replace(grasps, terms=terms, valid=gate & (held == 1.0),
                               metadata=dict(grasps.metadata, valid_rule="shake", validation=summary))
-    return out.sorted()
+    order = out.sort_order()
+    return out.subset(order), {k: v[order] for k, v in sim_rows.items()}
+
+
+def _empty_rows(n: int) -> dict:
+    return {"success": np.zeros(n, dtype=bool), "drift": np.full((n, 6), np.nan), "rotation": np.full((n, 6), np.nan),
+            "settle_drift": np.full(n, np.nan), "contact_count": np.full(n, -1, dtype=np.int64),
+            "penetration_mm": np.full(n, np.nan)}
+
+
+def _fill_rows(rows: dict, dest, report, src=None) -> None:
+    """rows[f][dest] = report.f[src] (src: all of the report's rows, in order, when None)."""
+    if report is None or len(dest) == 0:
+        return
+    src = np.arange(len(dest)) if src is None else np.asarray(src, dtype=np.int64)
+    for f in SIM_ROW_FIELDS:
+        v = np.asarray(getattr(report, f))
+        rows[f][dest] = v.reshape(len(v), -1)[src].reshape(rows[f][dest].shape)

@@ -56,7 +56,11 @@ def card_facts(model_path, data_dir=None, check_data: bool = True) -> dict:
         if check_data and args.get("data_fingerprint"):
             from .packs import load_training_data
 
-            got = load_training_data(os.fspath(data_dir), keep=info.get("keep", "success")).fingerprint()
+            data = load_training_data(os.fspath(data_dir), keep=info.get("keep", "success"))
+            points = int(ck.get("config", {}).get("num_points", data.num_points))
+            if points < data.num_points:  # trained with train-cvae --points on the first samples
+                data = data.first_points(points)
+            got = data.fingerprint()
             if got != args["data_fingerprint"]:
                 raise CVAEError(f"{data_dir} does not hold the maps {model_path} was trained on (data fingerprint "
                                 f"{got[:16]} against {args['data_fingerprint'][:16]}); pass the training data")

@@ -93,6 +93,9 @@ def cmd_train_cvae(args) -> int:
     from warpgrasp.cvae.packs import load_training_data
 
     data = load_training_data(args.data, keep=args.keep)
+    full = data  # --evaluate scores on every sample, as sample_contact_maps is used
+    if args.points:
+        data = data.first_points(args.points)
     opts = _options(args)
     if args.threads:
         import torch
@@ -114,7 +117,7 @@ def cmd_train_cvae(args) -> int:
     if args.evaluate:
         from warpgrasp.cvae.evaluate import evaluate_model, store_evaluation
 
-        ev = evaluate_model(args.out, data, k=args.eval_k, seed=args.seed, device=args.device)
+        ev = evaluate_model(args.out, full, k=args.eval_k, seed=args.seed, device=args.device)
         store_evaluation(args.out, ev)
         summary["evaluation"] = ev["overall"]
         if args.eval_out:
@@ -213,6 +216,9 @@ def register(subparsers) -> None:
     t.add_argument("--out", required=True, help="checkpoint to write (.pt); rewritten atomically after every epoch")
     t.add_argument("--epochs", type=int, default=36, help="total epochs (default 36, GenDexGrasp's)")
     t.add_argument("--batch", type=int, default=32, help="maps per step (default 32)")
+    t.add_argument("--points", type=int, default=None,
+                   help="train on the first N of each object's farthest-point samples (default: all 2048); about "
+                        "2048 / N times cheaper per map, and the model still takes any N at inference")
     t.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
     t.add_argument("--seed", type=int, default=0, help="weights, splits, shuffles, noise (default 0)")
     t.add_argument("--val-fraction", type=float, default=0.1,

@@ -139,6 +139,16 @@ class ContactMapData:
     def num_points(self) -> int:
         return self.points.shape[1]
 
+    def first_points(self, n: int) -> "ContactMapData":
+        """The same maps on the first n surface samples of each object. The samples are in farthest-point order, so
+        the first n cover the surface evenly: a cheaper training set for a PointNet, which takes any N at inference."""
+        n = int(n)
+        if not 1 <= n <= self.num_points:
+            raise CVAEError(f"points must be in [1, {self.num_points}], got {n}")
+        return ContactMapData(self.points[:, :n], self.normals[:, :n], self.maps[:, :n], self.object_index,
+                              list(self.object_names), None if self.hands is None else list(self.hands),
+                              poses=self.poses)
+
     def subset(self, rows) -> "ContactMapData":
         """The same objects with the contact maps `rows` only."""
         rows = np.asarray(rows, dtype=np.int64)

@@ -56,6 +56,7 @@ def _cmd_generate(args) -> int:
     try:
         summary = generate(args.hands, args.objects, args.per_object, args.out, seed=args.seed,
                            task_size=args.task_size, keep=args.keep, relax=args.relax, contact_maps=args.contact_maps,
+                           planner=args.planner,
                            device=args.device, plan_options=popt, sim_options=sopt, scale=args.scale, use_ray=args.ray,
                            address=args.address, max_retries=args.max_retries, progress=not args.no_progress,
                            command=["warpgrasp", "dataset"] + list(args._argv or []))
@@ -164,7 +165,11 @@ def _add_arguments(d) -> None:
                    help="grasps per task / shard (default min(per-object, 256); larger on GPUs)")
     g.add_argument("--keep", choices=["success", "valid", "all"], default="success",
                    help="grasps to keep: held in the shake test (default), passed the planner's check, or all")
-    g.add_argument("--relax", action="store_true", help="relax the joints in simulation before validating")
+    g.add_argument("--planner", choices=["held", "plan"], default="held",
+                   help="held (default): warpgrasp.held.plan_held, the shake test as the final check with a relaxed "
+                        "second chance for failures; plan: plan() then validate() every planned grasp")
+    g.add_argument("--relax", action="store_true", help="--planner plan only: relax the joints in simulation before "
+                                                        "validating")
     g.add_argument("--contact-maps", action="store_true", help="store GenDexGrasp contact maps of the kept grasps")
     g.add_argument("--device", default=None, help="cpu or cuda[:N] (default: Warp's default; Ray workers use "
                                                   "their assigned GPU unless cpu)")

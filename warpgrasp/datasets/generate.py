@@ -1,9 +1,10 @@
 """Dataset generation (the dataset command of GenDexGrasp on the DiPGrasp planner).
 
 Work unit = task (hand, object, seed range): `per_object` grasps of each (hand, object) are split into tasks of
-`task_size`; task i plans with seed `task_seed(base_seed, i)`, optionally relaxes the joints in simulation,
-shake-tests every grasp in Newton / MuJoCo, keeps the grasps asked for (`keep`), optionally computes contact maps
-and writes one shard. Task indices are fixed by the order hands x objects x chunks, so a task's grasps depend only
+`task_size`; task i plans with seed `task_seed(base_seed, i)` by `warpgrasp.held.plan_held` (the default planner
+"held": the shake test is the final check, so valid = held) or by plan() followed by an optional joint relaxation
+and a shake test of every grasp (planner "plan"), keeps the grasps asked for (`keep`), optionally computes contact
+maps and writes one shard. Task indices are fixed by the order hands x objects x chunks, so a task's grasps depend only
 on the command, never on where or in which order it ran (serially here or on any Ray worker).
 """
 
@@ -20,10 +21,11 @@ from .._version import __version__
 from .format import SCHEMA_VERSION, DatasetError, safe_name, sha256_bytes, sha256_file, shard_name
 from .writer import DatasetWriter, config_hash, write_shard
 
-__all__ = ["generate", "plan_tasks", "run_task", "task_seed", "resolve_objects", "resolve_hands", "KEEP",
+__all__ = ["generate", "plan_tasks", "run_task", "task_seed", "resolve_objects", "resolve_hands", "KEEP", "PLANNERS",
            "MESH_EXTENSIONS"]
 
 KEEP = ("success", "valid", "all")
+PLANNERS = ("held", "plan")
 MESH_EXTENSIONS = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off", ".dae")
 SEED_RULE = "task_seed = numpy.random.SeedSequence([base_seed, task_index]).generate_state(1)[0] (uint32)"
 
@@ -180,13 +182,18 @@ def run_task(task: dict, settings: dict, root: str, device: str | None = None) -
     sopt = SimOptions(**settings["sim_options"])
     if settings.get("sim_threads") and not sopt.threads:
         sopt = sopt.replace(threads=int(settings["sim_threads"]))
+    held_planner = settings.get("planner", "plan") == "held"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        g = plan(hand, obj, task["num_grasps"], seed=task["seed"], options=popt)
+        if held_planner:  # the shake test is plan_held's final check: its per-grasp verdicts are the report
+            g, rep = _plan_held_report(hand, obj, task, popt, sopt)
+        else:
+            g = plan(hand, obj, task["num_grasps"], seed=task["seed"], options=popt)
         planned = g
         if settings.get("relax") and len(g):
             g = relax(hand, obj, g, options=sopt)
-        rep = validate(hand, obj, g, options=sopt)
+        if not held_planner:
+            rep = validate(hand, obj, g, options=sopt)
     keep = settings.get("keep", "success")
     B = len(g)
     mask = {"all": np.ones(B, bool), "valid": np.asarray(g.valid, bool) if g.valid is not None else np.zeros(B, bool),
@@ -235,6 +242,19 @@ def run_task(task: dict, settings: dict, root: str, device: str | None = None) -
     entry = write_shard(root, task, arrays, meta)
     return {"entry": entry, "seconds": time.perf_counter() - t0, "device": hand.device, "backend": rep.backend,
             "extra": {"mesh_sha256": m_hash, "samples": int(obj.surface_count)}}
+
+
+def _plan_held_report(hand, obj, task: dict, popt, sopt):
+    """(Grasps, report-like namespace) of warpgrasp.held.plan_held for one task: success = valid (gate + held)."""
+    from types import SimpleNamespace
+
+    from ..held import plan_held_with_report
+
+    g, rows = plan_held_with_report(hand, obj, task["num_grasps"], seed=task["seed"], options=popt, sim_options=sopt)
+    info = g.metadata.get("validation", {})
+    rows["success"] = np.asarray(g.valid, dtype=bool)
+    return g, SimpleNamespace(**rows, backend=info.get("backend", sopt.backend), protocol=sopt.protocol,
+                              object_collision=info.get("object_collision", ""))
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -292,7 +312,8 @@ def _options_dict(opt, cls):
 def generate(hands, objects, per_object: int, out: str, seed: int = 0, task_size: int | None = None,
              keep: str = "success", relax: bool = False, contact_maps: bool = False, device: str | None = None,
              plan_options=None, sim_options=None, scale: float = 1.0, use_ray: bool = False,
-             address: str | None = None, max_retries: int = 3, progress: bool = True, command=None) -> dict:
+             address: str | None = None, max_retries: int = 3, progress: bool = True, command=None,
+             planner: str = "held") -> dict:
     """Generate (or finish) a dataset in `out`; returns a summary dict (counts, seconds, grasps/s, complete).
 
     hands: comma-separated names / paths or a list; objects: a directory of meshes, comma-separated shipped names /
@@ -300,12 +321,18 @@ def generate(hands, objects, per_object: int, out: str, seed: int = 0, task_size
     min(per_object, 256)). keep: "success" (held in the shake test), "valid" (passed the planner's check) or "all".
     Rerunning the same call skips finished shards. Ctrl-C keeps finished shards and updates the manifest, then
     raises KeyboardInterrupt. use_ray: run the tasks as Ray tasks (`address`: an existing cluster, "auto").
+    planner: "held" (warpgrasp.held.plan_held: the shake test is the final check, so valid = held, and failures get
+    its relaxed second chance; the default) or "plan" (plan(), then validate() every planned grasp).
     """
     from ..options import PlanOptions
     from ..sim import SimOptions
 
     if keep not in KEEP:
         raise DatasetError(f"keep must be one of {KEEP}, got {keep!r}")
+    if planner not in PLANNERS:
+        raise DatasetError(f"planner must be one of {PLANNERS}, got {planner!r}")
+    if planner == "held" and relax:
+        raise DatasetError("relax applies to planner='plan'; plan_held relaxes the grasps that fail by itself")
     per_object = int(per_object)
     if per_object <= 0:
         raise DatasetError(f"per_object must be > 0, got {per_object}")
@@ -322,7 +349,7 @@ def generate(hands, objects, per_object: int, out: str, seed: int = 0, task_size
     obj_info = resolve_objects(objects, scale)
     popt, sopt = _options_dict(plan_options, PlanOptions), _options_dict(sim_options, SimOptions)
     gen = {"per_object": per_object, "task_size": task_size, "keep": keep, "relax": bool(relax),
-           "contact_maps": bool(contact_maps), "base_seed": int(seed)}
+           "contact_maps": bool(contact_maps), "base_seed": int(seed), "planner": planner}
     config = {"generation": gen, "plan_options": popt, "sim_options": sopt,
               "hands": {h["name"]: {"sha256": h["sha256"], "spec_sha256": h["spec_sha256"]} for h in hand_info},
               "objects": {o["name"]: {"source": o["source"] if o["file_sha256"] is None
@@ -341,7 +368,7 @@ def generate(hands, objects, per_object: int, out: str, seed: int = 0, task_size
     done = writer.resume()
     _fill_object_facts(writer)  # per-object facts (mesh hash) from shards already on disk
     pending = [t for t in tasks if t["index"] not in done]
-    settings = {"plan_options": popt, "sim_options": sopt, "keep": keep, "relax": bool(relax),
+    settings = {"plan_options": popt, "sim_options": sopt, "keep": keep, "relax": bool(relax), "planner": planner,
                 "contact_maps": bool(contact_maps), "device": device, "config_sha256": chash}
     bar = Progress(sum(t["num_grasps"] for t in pending), len(tasks), len(done), progress)
     writer.flush()
