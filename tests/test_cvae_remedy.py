@@ -285,4 +285,5 @@ def test_points_option_trains_on_the_first_samples_and_evaluates_on_all(data4, t
     maps = sample_contact_maps(out, (data4.points[2], data4.normals[2]), 2)
     assert maps.shape == (2, N)
     assert ck["evaluation"]["objects"]["c"]["num_gt_maps"] == 2
+    assert "--points 64" in ck["info"]["command"]  # the card's reproduce line trains the same way
     assert cli.main(["cvae-card", "--model", out, "--data", root, "--out", str(tmp_path / "C.md")]) == 0

@@ -33,7 +33,7 @@ EVAL_EXAMPLE = """examples:
   warpgrasp eval-cvae --model contact_cvae.pt --data dataset/ --objects 014_lemon --k 16 --out eval.json
 """
 
-_TRAIN_FLAGS = ("data", "epochs", "batch", "lr", "seed", "val_fraction", "keep", "recon", "test_objects",
+_TRAIN_FLAGS = ("data", "epochs", "batch", "points", "lr", "seed", "val_fraction", "keep", "recon", "test_objects",
                 "test_fraction", "device")
 _KL_FLAGS = {"gendexgrasp": (("beta0", "beta0"), ("kl-growth", "growth"), ("kl-every", "every")),
              "linear": (("warmup-epochs", "warmup_epochs"),), "cyclic": (("cycle-epochs", "cycle_epochs"),
