@@ -65,7 +65,7 @@ def plan_held(hand, obj, num_grasps: int, seed: int = 0, options: PlanOptions | 
     (gate and held) first, by energy; terms gain "rule_valid" (checks.is_valid's verdict, 0 / 1), "gate" (0 / 1)
     and "held" (1 held, 0 failed, NaN not simulated); metadata["valid_rule"] = "shake" and
     metadata["validation"] the report's aggregates (protocol, backend, success rate of the simulated grasps,
-    seconds; per-grasp detail: validate() the valid grasps again). sim_options: SimOptions (default: the strict
+    seconds; per-grasp detail: plan_held_with_report). sim_options: SimOptions (default: the strict
     default protocol). relax_failures: the second chance of the module docstring (terms gain "relaxed", 0 / 1;
     metadata["validation"] counts "num_relaxed_held" and includes the relaxation's seconds)."""
     return plan_held_with_report(hand, obj, num_grasps, seed, options, sim_options, progress, relax_failures)[0]
