@@ -7,7 +7,10 @@ finishing squeeze off (FitOptions.squeeze_refine_steps=0: the paper's fit), then
 in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
 - "relax": warpgrasp.sim.relax only (the paper's pipeline: the fit, then the physics relaxation);
 - "squeeze, relax": warpgrasp.squeeze.squeeze_refine on the fitted poses (the planner's last step), then relax:
-  what fit_contact_map (default FitOptions) + relax gives;
+  what fit_contact_map (default FitOptions) + relax gives, the squeeze target by FitOptions.squeeze_mode;
+- "squeeze, relax, fraction" / "squeeze, relax, force": the same with the shake test's squeeze target pinned: every
+  joint 15% toward closed (the default before 2026-12-17, and what "squeeze, relax" means in earlier result files),
+  or balanced contact forces (warpgrasp.squeeze_force, the planner's and now the fit's default);
 - "relax, squeeze": relax, then squeeze_refine and the planner's checks;
 - "relax, pregrasp half open": relax with the pregrasp's fingers half open (PlanOptions' default before the 3%
   pregrasp; relax keeps the grasp's wrist).
@@ -37,7 +40,8 @@ from common import machine, markdown, parse_changes, quiet_hand, quiet_object, s
 SELECTION_OBJECTS = ["005_tomato_soup_can", "014_lemon", "061_foam_brick"]  # the CVAE's selection objects: not
 # trained on and not the held-out test objects (warpgrasp.datasets.object_sets.YCB_MULTIHAND_TEST)
 MAP_SOURCES = ("cvae", "data", "data-hand", "mean")
-VARIANTS = ("relax", "squeeze, relax", "relax, squeeze", "relax, pregrasp half open")
+VARIANTS = ("relax", "squeeze, relax", "squeeze, relax, fraction", "squeeze, relax, force", "relax, squeeze",
+            "relax, pregrasp half open")
 
 
 def finish(hand, obj, fitted, variant, popt):
@@ -50,7 +54,9 @@ def finish(hand, obj, fitted, variant, popt):
     g = fitted
     if variant == "relax, pregrasp half open":  # the pregrasp before the planner's default moved to 3% open
         popt = popt.replace(pregrasp_open_fraction=0.5)
-    if variant == "squeeze, relax":
+    if variant in ("squeeze, relax, fraction", "squeeze, relax, force"):
+        popt = popt.replace(squeeze_mode=variant.rsplit(", ", 1)[1])
+    if variant.startswith("squeeze, relax"):
         pose = squeeze_refine(hand, obj, g.pose, popt)
         g = wg.Grasps(g.hand_name, g.dof_names, pose, pregrasp=g.pregrasp, squeeze=g.squeeze)
     g = relax(hand, obj, g, check_options=popt)

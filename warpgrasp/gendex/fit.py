@@ -125,14 +125,13 @@ def _fit_chunks(hand, obj, pts, nrm, target, pose0, S, steps, opt, progress, thr
 
 def fit_check_options(options: FitOptions) -> PlanOptions:
     """The PlanOptions whose thresholds judge fitted grasps (checks.final_check / is_valid): FitOptions'
-    contact_distance, max_penetration_mm and min_contact_links, the planner's rule otherwise, and the fraction
-    squeeze (PlanOptions.squeeze_mode; the force squeeze is not measured on fits yet). Pass it to
-    warpgrasp.sim.relax as check_options so that relaxed fits are judged alike."""
+    contact_distance, max_penetration_mm, min_contact_links, squeeze_refine_steps and squeeze_mode, the planner's
+    rule otherwise. Pass it to warpgrasp.sim.relax as check_options so that relaxed fits are judged alike."""
     return PlanOptions(contact_distance=options.contact_distance,
                        max_penetration_mm=max(options.max_penetration_mm, 1e-9),
                        min_contact_links=int(options.min_contact_links),
                        squeeze_refine_steps=int(options.squeeze_refine_steps),
-                       squeeze_mode="fraction")  # the squeeze the held-out GenDexGrasp figures were measured with
+                       squeeze_mode=options.squeeze_mode)
 
 
 def fit_field(obj: ObjectModel, options: FitOptions):

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from ..errors import OptionsError
 from ..option_base import Options, check_nonnegative, check_numbers, check_positive, check_within
+from ..options import SQUEEZE_MODES
 
 __all__ = ["FitOptions"]
 
@@ -61,6 +62,12 @@ class FitOptions(Options):
     # the test objects; bench/results/gendex-finish-cpu-2026-12-16.json): strict shake-test success of the relaxed
     # fits 16% -> 46% (the same fits, 144 grasps), GenDexGrasp's test 62% -> 90%
     squeeze_refine_steps: int = 8
+    # the squeeze target the shake test closes toward (PlanOptions.squeeze_mode): "force", balanced contact forces
+    # (warpgrasp.squeeze_force, the planner's default), or "fraction", every joint 15% toward closed. ours, measured
+    # on the same fits (4 hands x the 3 selection objects, shipped CVAE, 96 grasps, squeezed + relaxed, MuJoCo C;
+    # bench/results/gendex-finish-selection-force-{A,B}-cpu-2026-12-17.json): strict success 45.8% -> 72.9%, usable
+    # 24.0% -> 38.5%, GenDexGrasp's test unchanged (85.4%)
+    squeeze_mode: str = "force"
     # contact-map arg-mins (the hand point nearest each object point, constant in the gradient) re-found every
     # this many steps; in between the map is evaluated at the same hand points as they move (code: every step; ours:
     # 10, as DiPGrasp re-matches: steps 2.6-5x cheaper on CPU than every step, at the same fraction of valid starts
@@ -79,13 +86,16 @@ class FitOptions(Options):
     field_band: float = 0.005  # m past the bounding box (> penetration_margin)
 
     def __post_init__(self):
-        check_numbers(self, skip=("contact_loss", "joint_init", "start_direction", "object_field"), allow_bool=False)
+        check_numbers(self, skip=("contact_loss", "joint_init", "start_direction", "object_field", "squeeze_mode"),
+                      allow_bool=False)
         if not isinstance(self.object_field, bool):
             raise OptionsError(f"FitOptions.object_field must be True or False, got {self.object_field!r}")
         if self.contact_loss not in ("l1", "l2"):
             raise OptionsError(f"FitOptions.contact_loss must be 'l1' or 'l2', got {self.contact_loss!r}")
         if self.start_direction not in ("random", "map"):
             raise OptionsError(f"FitOptions.start_direction must be 'random' or 'map', got {self.start_direction!r}")
+        if self.squeeze_mode not in SQUEEZE_MODES:
+            raise OptionsError(f"FitOptions.squeeze_mode must be one of {SQUEEZE_MODES}, got {self.squeeze_mode!r}")
         if self.joint_init not in ("random", "open"):
             raise OptionsError(f"FitOptions.joint_init must be 'random' or 'open', got {self.joint_init!r}")
         check_positive(self, ["steps", "lr_translation", "lr_rotation", "lr_joint", "num_starts", "grad_clip",
