@@ -15,9 +15,11 @@ in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
 - "relax, pregrasp half open": relax with the pregrasp's fingers half open (PlanOptions' default before the 3%
   pregrasp; relax keeps the grasp's wrist).
 Each row: success per protocol, valid (the fit's rule after finishing), usable (valid and held under the strict
-protocol), failures, penetration. `--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's
-samples: recorded maps of the object from the pack (any hand / the fitted hand's own), or --num copies of their
-mean. Writes bench/results/<--out>-cpu-<date>.json after every pair.
+protocol), held_in_gate (held under the strict protocol with penetration and self-penetration within the limits:
+the rule plan_held applies to planned grasps, warpgrasp.held.geometric_gate; fits carry no approach check),
+failures, penetration. `--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's samples:
+recorded maps of the object from the pack (any hand / the fitted hand's own), or --num copies of their mean.
+Writes bench/results/<--out>-cpu-<date>.json after every pair.
 
 bench/results/gendex-finish-cpu-2026-12-16.json was measured with the code before these finishing steps were
 defaults (commit d52a697), where its variants were: "fit pregrasp" (relax; the back-off pregrasp the fit gave),
@@ -42,6 +44,7 @@ SELECTION_OBJECTS = ["005_tomato_soup_can", "014_lemon", "061_foam_brick"]  # th
 MAP_SOURCES = ("cvae", "data", "data-hand", "mean")
 VARIANTS = ("relax", "squeeze, relax", "squeeze, relax, fraction", "squeeze, relax, force", "relax, squeeze",
             "relax, pregrasp half open")
+SUMMARY_KEYS = ("strict", "gendex", "valid", "usable", "held_in_gate")
 
 
 def finish(hand, obj, fitted, variant, popt):
@@ -121,6 +124,7 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     from warpgrasp.cvae import SHIPPED_WEIGHTS, load_model
     from warpgrasp.gendex import FitOptions, fit_contact_map
+    from warpgrasp.checks import within_penetration_limits
     from warpgrasp.gendex.fit import fit_check_options
     from warpgrasp.sim import SimOptions, validate
 
@@ -152,9 +156,12 @@ def main(argv=None) -> int:
                        for name in ("dexgraspbench", "gendexgrasp")}
                 strict = rep["dexgraspbench"]
                 valid = np.asarray(g.valid, bool)
+                gate = within_penetration_limits({k: v for k, v in g.terms.items() if k.endswith("penetration_mm")}
+                                                 | {"penetration_mm": g.penetration_mm}, popt)
                 rows.append({"hand": hand_name, "object": obj.name, "variant": variant, "grasps": len(g),
                              "strict": strict.success_rate, "gendex": rep["gendexgrasp"].success_rate,
                              "valid": float(valid.mean()), "usable": float(np.mean(valid & strict.success)),
+                             "held_in_gate": float(np.mean(gate & strict.success)),
                              "failures_strict": strict.failure_counts(),
                              "failures_gendex": rep["gendexgrasp"].failure_counts(),
                              "diversity_rad_strict_held": strict.diversity_rad,
@@ -172,9 +179,9 @@ def main(argv=None) -> int:
         sel = [r for r in rows if r["variant"] == variant]
         if sel:
             summary.append({"variant": variant, "pairs": len(sel),
-                            **{k: float(np.mean([r[k] for r in sel])) for k in ("strict", "gendex", "valid", "usable")}})
-    print(markdown(rows, ["hand", "object", "variant", "strict", "gendex", "valid", "usable"]))
-    print(markdown(summary, ["variant", "pairs", "strict", "gendex", "valid", "usable"]))
+                            **{k: float(np.mean([r[k] for r in sel])) for k in SUMMARY_KEYS}})
+    print(markdown(rows, ["hand", "object", "variant", *SUMMARY_KEYS]))
+    print(markdown(summary, ["variant", "pairs", *SUMMARY_KEYS]))
     path = write(args, info, rows, summary)
     print(f"wrote {path}", file=sys.stderr)
     return 0
