@@ -124,8 +124,8 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     from warpgrasp.cvae import SHIPPED_WEIGHTS, load_model
     from warpgrasp.gendex import FitOptions, fit_contact_map
-    from warpgrasp.checks import within_penetration_limits
     from warpgrasp.gendex.fit import fit_check_options
+    from warpgrasp.held import geometric_gate
     from warpgrasp.sim import SimOptions, validate
 
     info = machine("cpu")
@@ -156,8 +156,7 @@ def main(argv=None) -> int:
                        for name in ("dexgraspbench", "gendexgrasp")}
                 strict = rep["dexgraspbench"]
                 valid = np.asarray(g.valid, bool)
-                gate = within_penetration_limits({k: v for k, v in g.terms.items() if k.endswith("penetration_mm")}
-                                                 | {"penetration_mm": g.penetration_mm}, popt)
+                gate = geometric_gate(g, popt)
                 rows.append({"hand": hand_name, "object": obj.name, "variant": variant, "grasps": len(g),
                              "strict": strict.success_rate, "gendex": rep["gendexgrasp"].success_rate,
                              "valid": float(valid.mean()), "usable": float(np.mean(valid & strict.success)),

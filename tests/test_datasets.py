@@ -191,8 +191,8 @@ def test_ray_missing_is_a_clear_error(monkeypatch, tmp_path):
 def test_sigkill_resume_and_verify(tmp_path):
     out = tmp_path / "ds"
     args = ["--hands", HANDS, "--objects", OBJECTS, "--per-object", "4", "--task-size", "2", "--out", str(out),
-            "--seed", str(SEED), "--steps", "10", "--keep", "all", "--device", "cpu", "--planner", "plan", "--no-progress",
-            "--json"]
+            "--seed", str(SEED), "--steps", "10", "--keep", "all", "--device", "cpu", "--planner", "plan",
+            "--no-progress", "--json"]
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-m", "warpgrasp.cli", "dataset", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)

@@ -38,7 +38,6 @@ GROUPS = {
 PRESETS = {"gpu": {"groups": "gpu-a,gpu-b,cpu", "device": "cuda:0", "per_object": 64},
            "cpu": {"groups": "dexA,jawB", "device": "cpu", "per_object": 128}}
 OBJECTS = "ycb-multihand"
-PER_OBJECT = 64
 SEED = 0
 
 

@@ -38,11 +38,13 @@ SIM_ROW_FIELDS = ("success", "drift", "rotation", "settle_drift", "contact_count
 
 
 def geometric_gate(grasps: Grasps, options: PlanOptions) -> np.ndarray:
-    """bool [B]: the grasps whose penetration, self-penetration and approach penetration are within options'
-    limits (checks.within_penetration_limits, the part of checks.is_valid that plan_held keeps)."""
-    return within_penetration_limits({"penetration_mm": grasps.penetration_mm,
-                                      "self_penetration_mm": grasps.terms["self_penetration_mm"],
-                                      "approach_penetration_mm": grasps.terms["approach_penetration_mm"]}, options)
+    """bool [B]: the grasps whose penetration, self-penetration and approach penetration (where the grasps have
+    that term: planned grasps do, fitted ones do not) are within options' limits (checks.within_penetration_limits,
+    the part of checks.is_valid that plan_held keeps)."""
+    check = {"penetration_mm": grasps.penetration_mm, "self_penetration_mm": grasps.terms["self_penetration_mm"]}
+    if "approach_penetration_mm" in grasps.terms:
+        check["approach_penetration_mm"] = grasps.terms["approach_penetration_mm"]
+    return within_penetration_limits(check, options)
 
 
 def _gate_and_test(hand, obj, grasps: Grasps, opt, sopt, progress):
