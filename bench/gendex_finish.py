@@ -17,7 +17,9 @@ in several ways and shake-tested under both protocols (MuJoCo C on the CPU):
 Each row: success per protocol, valid (the fit's rule after finishing), usable (valid and held under the strict
 protocol), held_in_gate (held under the strict protocol with penetration and self-penetration within the limits:
 the rule plan_held applies to planned grasps, warpgrasp.held.geometric_gate; fits carry no approach check),
-failures, penetration. `--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's samples:
+failures, penetration, and the joints of the strict-held grasps. The summary also gives, per hand and variant, the
+diversity of all its strict-held grasps pooled over the objects (GenDexGrasp's per-hand figure, as
+bench/gendex_eval.py reports it beside the paper's row); the rows' diversity_rad_strict_held is per pair. `--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's samples:
 recorded maps of the object from the pack (any hand / the fitted hand's own), or --num copies of their mean.
 Writes bench/results/<--out>-cpu-<date>.json after every pair.
 
@@ -164,6 +166,7 @@ def main(argv=None) -> int:
                              "failures_strict": strict.failure_counts(),
                              "failures_gendex": rep["gendexgrasp"].failure_counts(),
                              "diversity_rad_strict_held": strict.diversity_rad,
+                             "q_strict_held": np.asarray(g.pose)[np.asarray(strict.success, bool), 9:].tolist(),
                              "sim_max_penetration_mm": strict.max_penetration_mm,
                              "check_max_penetration_mm": float(np.max(g.penetration_mm)),
                              "map_std": float(maps.std(axis=0).mean()), "fit_seconds": fit_s,
@@ -179,11 +182,37 @@ def main(argv=None) -> int:
         if sel:
             summary.append({"variant": variant, "pairs": len(sel),
                             **{k: float(np.mean([r[k] for r in sel])) for k in SUMMARY_KEYS}})
+    hands = per_hand(rows, args.variants)
     print(markdown(rows, ["hand", "object", "variant", *SUMMARY_KEYS]))
     print(markdown(summary, ["variant", "pairs", *SUMMARY_KEYS]))
-    path = write(args, info, rows, summary)
+    print(markdown(hands, ["hand", "variant", "pairs", "strict_held", *SUMMARY_KEYS, "diversity_rad_pairs",
+                           "diversity_rad_hand"]))
+    path = write(args, info, rows, summary, hands)
     print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def per_hand(rows: list, variants) -> list:
+    """Per hand and variant: the SUMMARY_KEYS means over its pairs, diversity_rad_pairs (the mean over pairs of the
+    per-pair diversity, pairs with >= 2 strict-held grasps) and diversity_rad_hand (the diversity of all its
+    strict-held grasps pooled over the objects)."""
+    import numpy as np
+    from warpgrasp.gendex.report import diversity
+
+    out = []
+    for hand in dict.fromkeys(r["hand"] for r in rows):
+        for variant in variants:
+            sel = [r for r in rows if r["hand"] == hand and r["variant"] == variant]
+            if not sel:
+                continue
+            q = [np.asarray(r["q_strict_held"], dtype=np.float64) for r in sel if len(r["q_strict_held"])]
+            q = np.concatenate(q) if q else np.zeros((0, 0))
+            pairs = [r["diversity_rad_strict_held"] for r in sel if len(r["q_strict_held"]) >= 2]
+            out.append({"hand": hand, "variant": variant, "pairs": len(sel), "strict_held": len(q),
+                        **{k: float(np.mean([r[k] for r in sel])) for k in SUMMARY_KEYS},
+                        "diversity_rad_pairs": float(np.mean(pairs)) if pairs else None,
+                        "diversity_rad_hand": diversity(q)})
+    return out
 
 
 def commit() -> str:
@@ -196,9 +225,9 @@ def commit() -> str:
         return ""
 
 
-def write(args, info, rows, summary=None) -> str:
+def write(args, info, rows, summary=None, hands=None) -> str:
     payload = {"benchmark": "gendex_finish", "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine": info,
-               "args": vars(args), "rows": rows, "summary": summary or [],
+               "args": vars(args), "rows": rows, "summary": summary or [], "per_hand": hands or [],
                "note": "same fitted poses per pair, finished four ways; success = shake-test verdicts (MuJoCo C); "
                        "usable = valid after finishing and held under dexgraspbench", "commit": commit()}
     return save(args.out, "cpu", payload)

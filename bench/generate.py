@@ -85,7 +85,8 @@ def run(a) -> dict:
         entry["valid"] = [bool(v) for v in valid]
     if "validation" in summary:
         v = summary["validation"]
-        entry["validation"] = {"num_usable": v["num_usable"], "success_rate": {n: p["success_rate"] for n, p in
+        entry["validation"] = {"num_usable": v["num_usable"], "usable_rule": v.get("usable_rule", "fit"),
+                               "num_valid_and_held": v.get("num_valid_and_held"), "success_rate": {n: p["success_rate"] for n, p in
                                                                                 v["protocols"].items()},
                                "diversity_rad": v["diversity_rad"], "penetration_mm_mean": v["penetration_mm_mean"],
                                "penetration_mm_max": v["penetration_mm_max"],

@@ -34,6 +34,7 @@ def test_report_numbers_from_known_verdicts():
     r = generate_report(g, {STRICT_PROTOCOL: strict, "gendexgrasp": weak}, seconds)
     usable = np.array([True, False, False, True, True, False])
     assert r["usable"] == usable.tolist() and r["num_usable"] == 3 and r["num_valid"] == 4
+    assert r["usable_rule"] == "fit" and r["num_valid_and_held"] == 3
     assert r["protocols"][STRICT_PROTOCOL]["success_rate"] == pytest.approx(4 / 6)
     assert r["protocols"][STRICT_PROTOCOL]["failures"] == {"drift": 1, "no contact": 1}
     assert r["protocols"]["gendexgrasp"]["num_success"] == 4
@@ -50,6 +51,15 @@ def test_report_numbers_from_known_verdicts():
     with pytest.raises(ValueError, match="strict"):
         generate_report(g, {"gendexgrasp": weak}, seconds)
     assert diversity(np.zeros((1, 3))) is None
+    # plan_held's rule: usable = within the penetration limits (gate) and held, whatever the fit's rule said
+    gate = np.array([True, True, True, False, True, True])
+    shake = generate_report(g, {STRICT_PROTOCOL: strict, "gendexgrasp": weak}, seconds, gate=gate)
+    assert shake["usable_rule"] == "shake"
+    assert shake["usable"] == [True, False, True, False, True, False] and shake["num_usable"] == 3
+    assert shake["num_valid"] == 4 and shake["num_valid_and_held"] == 3  # the fit's rule, still reported
+    assert "penetration limits" in format_report(shake)
+    with pytest.raises(ValueError, match="gate"):
+        generate_report(g, {STRICT_PROTOCOL: strict}, seconds, gate=gate[:3])
 
 
 def _generate(tmp, *extra):
@@ -93,9 +103,26 @@ def _check_consistent(g, out):
         assert saved["protocol"] == name
         assert [x["success"] for x in saved["grasps"]] == success.tolist()
         verdicts[name] = success
-    usable = np.asarray(g.valid, dtype=bool) & verdicts[STRICT_PROTOCOL]
+    held = verdicts[STRICT_PROTOCOL]
+    if rep["usable_rule"] == "shake":  # valid = gate and held; the fit's verdict kept in terms
+        from warpgrasp.gendex import FitOptions
+        from warpgrasp.gendex.fit import fit_check_options
+        from warpgrasp.held import geometric_gate
+
+        assert g.metadata["valid_rule"] == "shake"
+        rule_valid, gate = g.terms["rule_valid"] == 1.0, g.terms["gate"] == 1.0
+        np.testing.assert_array_equal(g.terms["held"] == 1.0, held)
+        np.testing.assert_array_equal(gate, geometric_gate(g, fit_check_options(FitOptions())))
+        usable = gate & held
+        np.testing.assert_array_equal(np.asarray(g.valid, dtype=bool), usable)
+        assert np.all(np.asarray(g.penetration_mm)[usable] <= FitOptions().max_penetration_mm)
+    else:
+        assert "valid_rule" not in g.metadata and "gate" not in g.terms
+        rule_valid = np.asarray(g.valid, dtype=bool)
+        usable = rule_valid & held
     assert rep["usable"] == usable.tolist() and rep["num_usable"] == int(usable.sum())
-    assert rep["num_valid"] == int(np.sum(g.valid))
+    assert rep["num_valid"] == int(rule_valid.sum())
+    assert rep["num_valid_and_held"] == int(np.sum(rule_valid & held))
     if usable.sum() >= 2:
         assert rep["diversity_rad"] == pytest.approx(float(np.mean(np.std(g.pose[usable, 9:], axis=0))))
     else:
@@ -136,6 +163,12 @@ def test_generate_report_with_mixed_verdicts(planned, monkeypatch):
     verdicts, usable = _check_consistent(g, out)
     assert g.metadata["validation"]["relaxed"] is False
     assert verdicts[STRICT_PROTOCOL].any() and not np.array_equal(verdicts[STRICT_PROTOCOL], verdicts["gendexgrasp"])
+    assert usable.any()
+    # the fit's rule on the same grasps: the same verdicts, usable only where the planner's rule also said valid
+    g_fit, out_fit = _generate(tmp, "--no-relax", "--usable", "fit")
+    verdicts_fit, usable_fit = _check_consistent(g_fit, out_fit)
+    np.testing.assert_array_equal(verdicts_fit[STRICT_PROTOCOL], verdicts[STRICT_PROTOCOL])
+    np.testing.assert_array_equal(usable_fit, usable & np.asarray(grasps.valid, dtype=bool))
 
 
 def test_generate_prints_the_report(planned, capsys, tmp_path):

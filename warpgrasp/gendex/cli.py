@@ -82,6 +82,21 @@ def sample_maps(model_path: str, obj, k: int, seed: int = 0, model=None):
     return maps
 
 
+def _usable_as_valid(grasps, gate, held):
+    """grasps with valid = gate and held (plan_held's rule); terms gain rule_valid (the fit's verdict), gate and
+    held (0 / 1), metadata valid_rule = "shake", as warpgrasp.held.plan_held's grasps have them."""
+    import dataclasses
+
+    import numpy as np
+
+    held = np.asarray(held, dtype=bool)
+    valid = np.zeros(len(grasps), dtype=bool) if grasps.valid is None else np.asarray(grasps.valid, dtype=bool)
+    terms = dict(grasps.terms, rule_valid=valid.astype(np.float64), gate=gate.astype(np.float64),
+                 held=held.astype(np.float64))
+    return dataclasses.replace(grasps, terms=terms, valid=gate & held,
+                               metadata=dict(grasps.metadata, valid_rule="shake"))
+
+
 def cmd_generate(args) -> int:
     import time
 
@@ -142,9 +157,16 @@ def cmd_generate(args) -> int:
             paths[name] = os.path.splitext(args.out)[0] + (".validate.json" if name == STRICT_PROTOCOL
                                                            else f".validate.{name}.json")
             reports[name].save_json(paths[name])
-        report = generate_report(grasps, reports, seconds)
+        gate = None
+        if args.usable == "shake":
+            from ..held import geometric_gate
+
+            gate = geometric_gate(grasps, fit_check_options(opt))
+        report = generate_report(grasps, reports, seconds, gate=gate)
         report["relaxed"] = relaxed
         report["reports"] = paths
+        if gate is not None:
+            grasps = _usable_as_valid(grasps, gate, reports[STRICT_PROTOCOL].success)
         grasps.metadata["validation"] = report
     grasps.metadata["seconds"] = {k: round(v, 3) for k, v in seconds.items()}
     grasps.save(args.out)
@@ -162,7 +184,8 @@ def cmd_generate(args) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"{hand.name} on {obj.name}: {n_valid}/{len(grasps)} valid{' after relaxing' if relaxed else ''}, "
+        verdict = "usable" if grasps.metadata.get("valid_rule") == "shake" else "valid"
+        print(f"{hand.name} on {obj.name}: {n_valid}/{len(grasps)} {verdict}{' after relaxing' if relaxed else ''}, "
               f"{len(maps)} contact maps x {S} starts, fitted in {seconds['fit']:.1f} s on {hand.device} -> "
               f"{args.out}")
         if report is not None:
@@ -216,6 +239,12 @@ def register(subparsers) -> None:
                         "grasp; reports beside --out as .validate.json / .validate.gendexgrasp.json")
     g.add_argument("--no-relax", dest="no_relax", action="store_true",
                    help="with --validate: test the fits as they are")
+    from .report import USABLE_RULES
+
+    g.add_argument("--usable", default=USABLE_RULES[0], choices=USABLE_RULES,
+                   help="with --validate, which grasps are usable (and saved as valid): 'shake' (default), within the "
+                        "penetration limits and held under the strict protocol, the rule plan_held applies to planned "
+                        "grasps; 'fit', valid by the fit's own contact and wrench rule as well as held")
     g.add_argument("--out", required=True, help="output .npz")
     g.add_argument("--json", action="store_true", help="print a JSON summary")
     g.add_argument("--progress", action="store_true", help="show progress bars")

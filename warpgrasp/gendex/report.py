@@ -3,8 +3,9 @@ shake-test protocol that judged them.
 
     report = generate_report(grasps, {"dexgraspbench": strict_report, "gendexgrasp": weak_report}, seconds)
 
-A grasp is *usable* when it is valid after fitting and relaxing (Grasps.valid, the final check on the full mesh) and
-held under the strict protocol (`STRICT_PROTOCOL`, warpgrasp.sim.protocols). Success under a protocol counts every
+A grasp is *usable* when it is held under the strict protocol (`STRICT_PROTOCOL`, warpgrasp.sim.protocols) and
+passes a geometric rule (`USABLE_RULES`): within the penetration limits (`gate`, what plan_held keeps of the final
+check; `warpgrasp generate`'s default) or valid by the fit's whole final check (Grasps.valid after relaxing). Success under a protocol counts every
 generated grasp (one per contact map, as GenDexGrasp's paper does), valid or not. The shake-test reports are taken
 as they come (anything with per-grasp `success` / `failure` arrays and `penetration_mm`, i.e.
 warpgrasp.sim.ValidationReport), so this module does not import the simulator.
@@ -16,11 +17,15 @@ import math
 
 import numpy as np
 
-__all__ = ["generate_report", "diversity", "format_report", "STRICT_PROTOCOL", "USABLE_SECONDS"]
+__all__ = ["generate_report", "diversity", "format_report", "STRICT_PROTOCOL", "USABLE_RULES", "USABLE_SECONDS"]
 
 STRICT_PROTOCOL = "dexgraspbench"
 # the phases that produce usable grasps: seconds_per_usable divides their sum (the second protocol's test only
 # reports, it does not decide what is usable, so it is left out)
+# which grasps count as usable: "shake", within the penetration limits and held under the strict protocol (the
+# rule warpgrasp.held.plan_held applies to planned grasps); "fit", valid by the fit's own rule (contacts within
+# FitOptions.contact_distance on min_contact_links links, the wrench test, penetration) and held
+USABLE_RULES = ("shake", "fit")
 USABLE_SECONDS = ("load", "sample", "fit", "relax", "validate_" + STRICT_PROTOCOL)
 
 
@@ -38,14 +43,17 @@ def _num(x):
     return x if math.isfinite(x) else None  # JSON has no NaN / inf
 
 
-def generate_report(grasps, reports: dict, seconds: dict, strict: str = STRICT_PROTOCOL) -> dict:
+def generate_report(grasps, reports: dict, seconds: dict, strict: str = STRICT_PROTOCOL, gate=None) -> dict:
     """JSON-ready report of generated grasps (Grasps, after relaxing) and their shake tests.
 
     reports: {protocol name: ValidationReport of these grasps, in the same order}; strict: the protocol that
     decides usability (must be in reports). seconds: {phase: s} of the run (load, sample, fit, relax,
-    validate_<protocol>, ...).
+    validate_<protocol>, ...). gate: bool [B], the grasps within the penetration limits (warpgrasp.held.geometric_gate
+    under fit_check_options): usable = gate and held under strict (usable_rule "shake"); None: usable = valid (the
+    fit's rule) and held (usable_rule "fit").
 
-    Keys: num_grasps; num_valid (valid after fit + relax); protocols {name: success_rate, num_success, failures,
+    Keys: num_grasps; num_valid (valid by the fit's rule after fit + relax); num_valid_and_held (those held under
+    strict, whatever the usable rule); usable_rule; protocols {name: success_rate, num_success, failures,
     success [B] per-grasp verdicts, sim_mean_penetration_mm / sim_max_penetration_mm (MuJoCo contacts)};
     strict_protocol; usable [B]; num_usable; usable_rate; diversity_rad (diversity() of the usable grasps'
     joints); penetration_mm_mean / penetration_mm_max (final check on the full mesh, every grasp);
@@ -68,12 +76,19 @@ def generate_report(grasps, reports: dict, seconds: dict, strict: str = STRICT_P
                            "sim_mean_penetration_mm": _num(pen.mean()) if B else 0.0,
                            "sim_max_penetration_mm": _num(pen.max()) if B else 0.0,
                            "success": success.tolist()}
-    usable = valid & np.asarray(reports[strict].success, dtype=bool)
+    held = np.asarray(reports[strict].success, dtype=bool)
+    if gate is None:
+        usable, rule = valid & held, "fit"
+    else:
+        gate = np.asarray(gate, dtype=bool)
+        if gate.shape != (B,):
+            raise ValueError(f"gate has shape {gate.shape}; expected ({B},)")
+        usable, rule = gate & held, "shake"
     pen = np.zeros(B) if grasps.penetration_mm is None else np.asarray(grasps.penetration_mm, dtype=np.float64)
     n_usable = int(usable.sum())
     spent = sum(float(seconds.get(k, 0.0)) for k in USABLE_SECONDS)
-    return {"num_grasps": B, "num_valid": int(valid.sum()), "protocols": protocols, "strict_protocol": strict,
-            "usable": usable.tolist(), "num_usable": n_usable, "usable_rate": n_usable / B if B else 0.0,
+    return {"num_grasps": B, "num_valid": int(valid.sum()), "num_valid_and_held": int(np.sum(valid & held)),
+            "usable_rule": rule, "protocols": protocols, "strict_protocol": strict, "usable": usable.tolist(), "num_usable": n_usable, "usable_rate": n_usable / B if B else 0.0,
             "diversity_rad": diversity(grasps.pose[usable, 9:]),
             "penetration_mm_mean": _num(pen.mean()) if B else 0.0, "penetration_mm_max": _num(pen.max()) if B else 0.0,
             "seconds": {k: round(float(v), 3) for k, v in seconds.items()},
@@ -88,8 +103,9 @@ def format_report(report: dict) -> str:
     def num(x, fmt):
         return "-" if x is None else format(x, fmt)
 
+    rule = ("within the penetration limits" if report.get("usable_rule") == "shake" else "valid after fit + relax")
     return (f"  held: {held}\n"
-            f"  usable (valid after fit + relax, held under {strict}): {report['num_usable']}/{report['num_grasps']}; "
+            f"  usable ({rule}, held under {strict}): {report['num_usable']}/{report['num_grasps']}; "
             f"diversity {num(report['diversity_rad'], '.3f')} rad; penetration mean "
             f"{num(report['penetration_mm_mean'], '.2f')} mm, max {num(report['penetration_mm_max'], '.2f')} mm; "
             f"{num(report['seconds_per_usable'], '.1f')} s per usable grasp\n"
