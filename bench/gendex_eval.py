@@ -14,8 +14,11 @@ and, per (method, hand) over the objects:
   diversity mean over joints of the std of the joint angles of the grasps that hold under the strict protocol
             (rad; GenDexGrasp's metric)
   penetration  max / mean hand-object contact depth at the start of the strict test (mm)
+  usable    grasps within the penetration limits (warpgrasp.held.geometric_gate: the fit's limits for fits, the
+            planner's for plans) that hold under the strict protocol: `warpgrasp generate --validate`'s and
+            plan_held's rule
   s/usable  total seconds of the method (sampling + fitting + relaxing, or planning, + the strict test) /
-            number of grasps that hold under the strict protocol
+            usable grasps (s/held: / grasps that hold under the strict protocol, the rule before 2026-12-18)
   map std   mean per-point std of the k sampled maps (how much the CVAE's samples vary)
 The paper's rows (GenDexGrasp, Li et al. ICRA 2023, Table I, Shadow hand, GPU) are printed beside ours. The hands
 shadow, allegro and barrett are in the CVAE's training set; leap (or schunk_svh) is not: it tests the claim that
@@ -52,7 +55,7 @@ PAPER_ROWS = [
 ]
 
 COLUMNS = ["method", "hand", "in_training", "objects", "grasps", "success_%", "success_gendex_%", "diversity_rad",
-           "max_pen_mm", "s_per_usable", "map_std", "fit_valid_%", "seconds", "note"]
+           "max_pen_mm", "usable_%", "s_per_usable", "s_per_held", "map_std", "fit_valid_%", "seconds", "note"]
 
 
 
@@ -74,9 +77,10 @@ def shake(hand, obj, g, sim_opts):
     return reps, t_strict
 
 
-def verdicts(reps, g):
+def verdicts(reps, g, gate):
     strict = reps[PROTOCOLS[0]]
     return {"success": int(strict.num_success), "success_gendex": int(reps[PROTOCOLS[1]].num_success),
+            "usable": int(np.sum(np.asarray(gate, bool) & np.asarray(strict.success, bool))),
             "q_success": g.pose[strict.success, 9:].tolist(),
             "max_penetration_mm": float(np.max(strict.penetration_mm)) if len(g) else float("nan"),
             "mean_penetration_mm": strict.mean_penetration_mm}
@@ -86,8 +90,12 @@ def run_pair(hand, obj, model, args, sim_opts):
     """Both methods on one (hand, object); returns two per-pair result dicts."""
     import warpgrasp as wg
     from warpgrasp.cvae import sample_contact_maps
-    from warpgrasp.gendex import fit_contact_map
+    from warpgrasp.gendex import FitOptions, fit_contact_map
+    from warpgrasp.gendex.fit import fit_check_options
+    from warpgrasp.held import geometric_gate
     from warpgrasp.sim import relax, validate
+
+    fit_checks = fit_check_options(FitOptions())  # judges fits as `warpgrasp generate` does
 
     out = []
     # warm-up outside the timings: kernels and this pair's simulation scenes (shake test and relaxation)
@@ -106,12 +114,12 @@ def run_pair(hand, obj, model, args, sim_opts):
     t_fit = time.perf_counter() - t0 - t_sample
     fit_valid = int(np.sum(g.valid))
     if not args.no_relax:
-        g = relax(hand, obj, g, options=sim_opt)
+        g = relax(hand, obj, g, options=sim_opt, check_options=fit_checks)
     t_relax = time.perf_counter() - t0 - t_sample - t_fit
     reps, t_val = shake(hand, obj, g, sim_opts)
     sec = t_sample + t_fit + t_relax + t_val
     out.append({"method": "gendex", "hand": hand.name, "object": obj.name, "grasps": len(g),
-                "fit_valid": fit_valid, "seconds": sec, **verdicts(reps, g),
+                "fit_valid": fit_valid, "seconds": sec, **verdicts(reps, g, geometric_gate(g, fit_checks)),
                 "seconds_split": {"sample": t_sample, "fit": t_fit, "relax": t_relax, "validate": t_val},
                 "map_mean_contact": float(np.mean(maps)), "map_std": float(np.mean(np.std(maps, axis=0)))})
 
@@ -124,7 +132,8 @@ def run_pair(hand, obj, model, args, sim_opts):
     reps, t_val = shake(hand, obj, p, sim_opts)
     sec = t_plan + t_val
     out.append({"method": "dipgrasp", "hand": hand.name, "object": obj.name, "grasps": len(p),
-                "fit_valid": int(np.sum(p.valid)), "seconds": sec, **verdicts(reps, p),
+                "fit_valid": int(np.sum(p.valid)), "seconds": sec,
+                **verdicts(reps, p, geometric_gate(p, wg.PlanOptions())),
                 "seconds_split": {"plan": t_plan, "validate": t_val}})
     return out
 
@@ -139,6 +148,7 @@ def summarise(pairs: list, trained_hands: set, device: str = "CPU") -> list:
             n = sum(r["grasps"] for r in rs)
             s = sum(r["success"] for r in rs)
             s_gendex = sum(r["success_gendex"] for r in rs)
+            u = sum(r.get("usable", r["success"]) for r in rs)
             sec = sum(r["seconds"] for r in rs)
             q = [np.asarray(r["q_success"]) for r in rs if len(r["q_success"])]
             q = np.concatenate(q) if q else np.zeros((0, 0))
@@ -149,7 +159,9 @@ def summarise(pairs: list, trained_hands: set, device: str = "CPU") -> list:
                          "success_gendex_%": round(100.0 * s_gendex / max(n, 1), 1),
                          "diversity_rad": round(diversity(q), 3) if len(q) >= 2 else "-",
                          "max_pen_mm": round(max(r["max_penetration_mm"] for r in rs), 2),
-                         "s_per_usable": round(sec / s, 3) if s else "inf",
+                         "usable_%": round(100.0 * u / max(n, 1), 1),
+                         "s_per_usable": round(sec / u, 3) if u else "inf",
+                         "s_per_held": round(sec / s, 3) if s else "inf",
                          "map_std": round(float(np.mean([r["map_std"] for r in rs])), 3) if method == "gendex"
                          else "-",
                          "fit_valid_%": round(100.0 * sum(r["fit_valid"] for r in rs) / max(n, 1), 1),
