@@ -19,7 +19,8 @@ protocol), held_in_gate (held under the strict protocol with penetration and sel
 the rule plan_held applies to planned grasps, warpgrasp.held.geometric_gate; fits carry no approach check),
 failures, penetration, and the joints of the strict-held grasps. The summary also gives, per hand and variant, the
 diversity of all its strict-held grasps pooled over the objects (GenDexGrasp's per-hand figure, as
-bench/gendex_eval.py reports it beside the paper's row); the rows' diversity_rad_strict_held is per pair. `--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's samples:
+bench/gendex_eval.py reports it beside the paper's row); the rows' diversity_rad_strict_held is per pair.
+`--maps data|data-hand|mean --pack PACK` fits controls instead of the CVAE's samples:
 recorded maps of the object from the pack (any hand / the fitted hand's own), or --num copies of their mean.
 Writes bench/results/<--out>-cpu-<date>.json after every pair.
 

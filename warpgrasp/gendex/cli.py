@@ -173,7 +173,8 @@ def cmd_generate(args) -> int:
     n_valid = int(grasps.valid.sum()) if len(grasps) and grasps.valid is not None else 0
     S = grasps.metadata.get("num_starts", args.starts)
     summary = {"hand": hand.name, "object": obj.name, "num_maps": int(len(maps)), "num_starts": S,
-               "num_grasps": len(grasps), "num_valid": n_valid, "relaxed": relaxed,
+               "num_grasps": len(grasps), "num_valid": n_valid,
+               "valid_rule": grasps.metadata.get("valid_rule", "fit"), "relaxed": relaxed,
                "fit_seconds": round(seconds["fit"], 3), "phases": {k: round(v, 3) for k, v in seconds.items()},
                "seconds": round(time.perf_counter() - t0, 3), "device": hand.device, "out": args.out}
     if report is not None:

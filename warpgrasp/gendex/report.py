@@ -5,8 +5,9 @@ shake-test protocol that judged them.
 
 A grasp is *usable* when it is held under the strict protocol (`STRICT_PROTOCOL`, warpgrasp.sim.protocols) and
 passes a geometric rule (`USABLE_RULES`): within the penetration limits (`gate`, what plan_held keeps of the final
-check; `warpgrasp generate`'s default) or valid by the fit's whole final check (Grasps.valid after relaxing). Success under a protocol counts every
-generated grasp (one per contact map, as GenDexGrasp's paper does), valid or not. The shake-test reports are taken
+check; `warpgrasp generate`'s default) or valid by the fit's whole final check (Grasps.valid after relaxing).
+Success under a protocol counts every generated grasp (one per contact map, as GenDexGrasp's paper does), valid or
+not. The shake-test reports are taken
 as they come (anything with per-grasp `success` / `failure` arrays and `penetration_mm`, i.e.
 warpgrasp.sim.ValidationReport), so this module does not import the simulator.
 """
@@ -88,7 +89,8 @@ def generate_report(grasps, reports: dict, seconds: dict, strict: str = STRICT_P
     n_usable = int(usable.sum())
     spent = sum(float(seconds.get(k, 0.0)) for k in USABLE_SECONDS)
     return {"num_grasps": B, "num_valid": int(valid.sum()), "num_valid_and_held": int(np.sum(valid & held)),
-            "usable_rule": rule, "protocols": protocols, "strict_protocol": strict, "usable": usable.tolist(), "num_usable": n_usable, "usable_rate": n_usable / B if B else 0.0,
+            "usable_rule": rule, "protocols": protocols, "strict_protocol": strict, "usable": usable.tolist(),
+            "num_usable": n_usable, "usable_rate": n_usable / B if B else 0.0,
             "diversity_rad": diversity(grasps.pose[usable, 9:]),
             "penetration_mm_mean": _num(pen.mean()) if B else 0.0, "penetration_mm_max": _num(pen.max()) if B else 0.0,
             "seconds": {k: round(float(v), 3) for k, v in seconds.items()},
