@@ -86,8 +86,8 @@ def run(a) -> dict:
     if "validation" in summary:
         v = summary["validation"]
         entry["validation"] = {"num_usable": v["num_usable"], "usable_rule": v.get("usable_rule", "fit"),
-                               "num_valid_and_held": v.get("num_valid_and_held"), "success_rate": {n: p["success_rate"] for n, p in
-                                                                                v["protocols"].items()},
+                               "num_valid_and_held": v.get("num_valid_and_held"),
+                               "success_rate": {n: p["success_rate"] for n, p in v["protocols"].items()},
                                "diversity_rad": v["diversity_rad"], "penetration_mm_mean": v["penetration_mm_mean"],
                                "penetration_mm_max": v["penetration_mm_max"],
                                "seconds_per_usable": v["seconds_per_usable"]}

@@ -7,9 +7,8 @@ A grasp is *usable* when it is held under the strict protocol (`STRICT_PROTOCOL`
 passes a geometric rule (`USABLE_RULES`): within the penetration limits (`gate`, what plan_held keeps of the final
 check; `warpgrasp generate`'s default) or valid by the fit's whole final check (Grasps.valid after relaxing).
 Success under a protocol counts every generated grasp (one per contact map, as GenDexGrasp's paper does), valid or
-not. The shake-test reports are taken
-as they come (anything with per-grasp `success` / `failure` arrays and `penetration_mm`, i.e.
-warpgrasp.sim.ValidationReport), so this module does not import the simulator.
+not. The shake-test reports are taken as they come (anything with per-grasp `success` / `failure` arrays and
+`penetration_mm`, i.e. warpgrasp.sim.ValidationReport), so this module does not import the simulator.
 """
 
 from __future__ import annotations
@@ -21,12 +20,12 @@ import numpy as np
 __all__ = ["generate_report", "diversity", "format_report", "STRICT_PROTOCOL", "USABLE_RULES", "USABLE_SECONDS"]
 
 STRICT_PROTOCOL = "dexgraspbench"
-# the phases that produce usable grasps: seconds_per_usable divides their sum (the second protocol's test only
-# reports, it does not decide what is usable, so it is left out)
 # which grasps count as usable: "shake", within the penetration limits and held under the strict protocol (the
 # rule warpgrasp.held.plan_held applies to planned grasps); "fit", valid by the fit's own rule (contacts within
 # FitOptions.contact_distance on min_contact_links links, the wrench test, penetration) and held
 USABLE_RULES = ("shake", "fit")
+# the phases that produce usable grasps: seconds_per_usable divides their sum (the second protocol's test only
+# reports, it does not decide what is usable, so it is left out)
 USABLE_SECONDS = ("load", "sample", "fit", "relax", "validate_" + STRICT_PROTOCOL)
 
 
