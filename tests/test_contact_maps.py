@@ -131,6 +131,47 @@ def test_fit_recovers_a_known_contact_map(jaw, box):
     assert g.metadata["target_index"] == [0]
 
 
+def test_start_joints_cover_the_scaled_range(box):
+    """joint_init_scale S draws start joints uniformly in [lower, lower + S x range]: the default (1.0) spans the
+    whole range, GenDexGrasp's 0.5 only its lower half; generate's --joint-init-scale reaches the fit's options."""
+    hand = wg.load_hand("allegro")
+    lo, hi = hand.dof_lower, hand.dof_upper
+    for scale in (0.5, 1.0):
+        q = random_starts(hand, box, 4000, np.random.default_rng(1), FitOptions(joint_init_scale=scale))[:, 9:]
+        frac = (q - lo) / (hi - lo)  # position within each joint's range, 0 = lower
+        assert frac.min() >= 0.0 and frac.max() <= scale + 1e-9
+        np.testing.assert_allclose(frac.mean(axis=0), scale / 2, atol=0.02)  # uniform over [0, S]
+    assert FitOptions().joint_init_scale == 1.0
+
+
+def test_finger_barrier_pulls_crossed_starts_apart(box):
+    """Starts over the whole joint range cross fingers; 100 fit steps with the default barrier (weight 10) leave them
+    apart, the same steps without it (GenDexGrasp's code) leave them crossed."""
+    hand = wg.load_hand("allegro")
+    starts = random_starts(hand, box, 64, np.random.default_rng(0), FitOptions())
+    no_map = np.zeros(box.numpy_surface()[0].shape[0])
+
+    def self_collision(weight, steps):
+        opt = FitOptions(weight_self_collision=weight, squeeze_refine_steps=0)
+        return fit_contact_map(hand, box, no_map, num_starts=64, steps=steps, start_poses=starts, return_all=True,
+                               options=opt).terms["self_collision"]
+
+    crossed = self_collision(10.0, 0) > 0
+    assert crossed.sum() >= 8
+    off, on = self_collision(0.0, 100)[crossed], self_collision(FitOptions().weight_self_collision, 100)[crossed]
+    assert off.mean() > 1e-3 and on.mean() < 0.01 * off.mean()
+
+
+def test_generate_passes_the_joint_init_scale(jaw, box, tmp_path):
+    from warpgrasp.cli import main
+
+    np.save(tmp_path / "map.npy", contact_map(jaw, box, jaw_grasp()))
+    out = tmp_path / "g.npz"
+    assert main(["generate", "--hand", "parallel_jaw", "--object", "box", "--contact-map", str(tmp_path / "map.npy"),
+                 "--starts", "2", "--steps", "1", "--joint-init-scale", "0.25", "--out", str(out)]) == 0
+    assert wg.Grasps.load(str(out), hand=jaw).metadata["options"]["joint_init_scale"] == 0.25
+
+
 def palm_positions(hand, poses):
     """World palm origins [B, 3] of root poses [B, 9 + dof] at the open joints."""
     _, t_pr = palm_in_root(hand, hand.open_q)

@@ -10,7 +10,7 @@ import pytest
 import warpgrasp as wg
 from warpgrasp import held as held_module
 from warpgrasp.checks import assemble_grasps
-from warpgrasp.held import SIM_ROW_FIELDS, geometric_gate, plan_held, plan_held_with_report
+from warpgrasp.held import SIM_ROW_FIELDS, geometric_gate, plan_held, plan_held_with_report, with_shake_verdict
 from warpgrasp.sim import validate
 
 TCP_Z = 0.1034
@@ -71,6 +71,17 @@ def test_second_chance_relaxes_the_sunk_grasp_out_of_the_cube(jaw, cube, crafted
     assert v["num_relaxed"] == 2 and v["num_relaxed_held"] == 1 and v["num_held"] == 2
     again = validate(jaw, cube, g.subset(relaxed))  # the kept grasp is the one that was tested
     assert again.success.tolist() == [True]
+
+
+def test_shake_verdict_is_gate_and_held(crafted):
+    # held as plan_held gives it (NaN = never simulated) and as generate gives it (bool)
+    for held in (np.array([1.0, np.nan, 0.0]), np.array([True, True, False])):
+        g = with_shake_verdict(crafted, [True, False, True], held, metadata={"note": "x"}, relaxed=np.zeros(3))
+        assert g.valid.tolist() == [True, False, False]
+        assert g.terms["rule_valid"].tolist() == crafted.valid.astype(float).tolist()
+        assert g.terms["gate"].tolist() == [1.0, 0.0, 1.0] and g.terms["held"][2] == 0.0
+        assert g.metadata["valid_rule"] == "shake" and g.metadata["note"] == "x" and "relaxed" in g.terms
+    assert crafted.metadata.get("valid_rule") is None  # the input is left as it was
 
 
 def test_planned_valid_grasps_hold_when_tested_again(jaw, cube):

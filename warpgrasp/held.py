@@ -31,7 +31,7 @@ from .grasps import Grasps
 from .options import PlanOptions
 from .planner import plan
 
-__all__ = ["plan_held", "plan_held_with_report", "geometric_gate", "SIM_ROW_FIELDS"]
+__all__ = ["plan_held", "plan_held_with_report", "geometric_gate", "with_shake_verdict", "SIM_ROW_FIELDS"]
 
 # per-grasp fields of a ValidationReport that plan_held_with_report carries over, each [B] or [B, 6]
 SIM_ROW_FIELDS = ("success", "drift", "rotation", "settle_drift", "contact_count", "penetration_mm")
@@ -114,12 +114,21 @@ def plan_held_with_report(hand, obj, num_grasps: int, seed: int = 0, options: Pl
         summary.update(num_relaxed_simulated=int(gate_r.sum()), num_relaxed_held=int(won.sum()),
                        num_held=summary["num_held"] + int(won.sum()),
                        seconds=summary["seconds"] + time.perf_counter() - t)
-    terms = dict(grasps.terms, rule_valid=np.asarray(grasps.valid, dtype=np.float64), gate=gate.astype(np.float64),
-                 held=held, relaxed=relaxed)
-    out = dataclasses.replace(grasps, terms=terms, valid=gate & (held == 1.0),
-                              metadata=dict(grasps.metadata, valid_rule="shake", validation=summary))
+    out = with_shake_verdict(grasps, gate, held, metadata={"validation": summary}, relaxed=relaxed)
     order = out.sort_order()
     return out.subset(order), {k: v[order] for k, v in sim_rows.items()}
+
+
+def with_shake_verdict(grasps: Grasps, gate, held, metadata: dict | None = None, **terms) -> Grasps:
+    """grasps with valid = gate and held (plan_held's rule; held 1 / True held, 0 / False / NaN not); terms gain
+    rule_valid (the geometric rule's verdict, 0 / 1), gate (0 / 1), held and the given **terms; metadata gains
+    valid_rule = "shake" and `metadata`."""
+    gate = np.asarray(gate, dtype=bool)
+    held = np.asarray(held, dtype=np.float64)
+    rule = np.zeros(len(grasps)) if grasps.valid is None else np.asarray(grasps.valid, dtype=np.float64)
+    all_terms = dict(grasps.terms, rule_valid=rule, gate=gate.astype(np.float64), held=held, **terms)
+    return dataclasses.replace(grasps, terms=all_terms, valid=gate & (held == 1.0),
+                               metadata=dict(grasps.metadata, valid_rule="shake", **(metadata or {})))
 
 
 def _empty_rows(n: int) -> dict:

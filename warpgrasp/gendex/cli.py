@@ -82,21 +82,6 @@ def sample_maps(model_path: str, obj, k: int, seed: int = 0, model=None):
     return maps
 
 
-def _usable_as_valid(grasps, gate, held):
-    """grasps with valid = gate and held (plan_held's rule); terms gain rule_valid (the fit's verdict), gate and
-    held (0 / 1), metadata valid_rule = "shake", as warpgrasp.held.plan_held's grasps have them."""
-    import dataclasses
-
-    import numpy as np
-
-    held = np.asarray(held, dtype=bool)
-    valid = np.zeros(len(grasps), dtype=bool) if grasps.valid is None else np.asarray(grasps.valid, dtype=bool)
-    terms = dict(grasps.terms, rule_valid=valid.astype(np.float64), gate=gate.astype(np.float64),
-                 held=held.astype(np.float64))
-    return dataclasses.replace(grasps, terms=terms, valid=gate & held,
-                               metadata=dict(grasps.metadata, valid_rule="shake"))
-
-
 def cmd_generate(args) -> int:
     import time
 
@@ -131,7 +116,8 @@ def cmd_generate(args) -> int:
             maps = maps[: args.num]
         lap("load")
     field = None if args.field is None else args.field == "on"
-    changes = {k: v for k, v in (("threads", args.threads), ("object_field", field)) if v is not None}
+    changes = {k: v for k, v in (("threads", args.threads), ("object_field", field),
+                                 ("joint_init_scale", args.joint_init_scale)) if v is not None}
     opt = FitOptions().replace(**changes)
     grasps = fit_contact_map(hand, obj, maps, num_starts=args.starts, steps=args.steps, seed=args.seed,
                              options=opt, points=points, normals=normals, progress=args.progress)
@@ -159,14 +145,14 @@ def cmd_generate(args) -> int:
             reports[name].save_json(paths[name])
         gate = None
         if args.usable == "shake":
-            from ..held import geometric_gate
+            from ..held import geometric_gate, with_shake_verdict
 
             gate = geometric_gate(grasps, fit_check_options(opt))
         report = generate_report(grasps, reports, seconds, gate=gate)
         report["relaxed"] = relaxed
         report["reports"] = paths
         if gate is not None:
-            grasps = _usable_as_valid(grasps, gate, reports[STRICT_PROTOCOL].success)
+            grasps = with_shake_verdict(grasps, gate, reports[STRICT_PROTOCOL].success)
         grasps.metadata["validation"] = report
     grasps.metadata["seconds"] = {k: round(v, 3) for k, v in seconds.items()}
     grasps.save(args.out)
@@ -225,6 +211,9 @@ def register(subparsers) -> None:
                         "16 x 32 = 512 optimisations")
     g.add_argument("--starts", type=int, default=None, help="random starts per map (default 32)")
     g.add_argument("--steps", type=int, default=None, help="Adam steps (default 300)")
+    g.add_argument("--joint-init-scale", dest="joint_init_scale", type=float, default=None,
+                   help="start joints at lower + S * U(0, 1) * range (FitOptions.joint_init_scale; default 1.0, the "
+                        "whole range; 0.5, GenDexGrasp's code: less diverse grasps)")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: Warp's default device); the CVAE, "
                                                   "the fit and the simulation all run there")

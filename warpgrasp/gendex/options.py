@@ -30,7 +30,11 @@ class FitOptions(Options):
     penetration_object_points: int = 512  # object samples in the object -> hand term (first FPS samples; ours)
     weight_joint_limit: float = 1.0  # DiPGrasp joint barrier (code used relu outside the limits)
     joint_margin_fraction: float = 0.05  # barrier active within 5% of the range of each limit (ours)
-    weight_self_collision: float = 0.0  # DiPGrasp finger self-collision barrier; 0 = off (code had none)
+    # DiPGrasp's finger self-collision barrier (code had none; ours, the planner's weight): with joints started over
+    # the whole range, fingers start crossed. measured on the 3 selection objects (4 hands x 8 maps, joint_init_scale
+    # 1.0; bench/results/gendex-finish-selection-jis1.0{,-self10}-{A,B}-cpu-2026-12-18.json): within the penetration
+    # limits and held 67.7% -> 75.0%, strict 78.1% both, GenDexGrasp's test 87.5% -> 83.3%
+    weight_self_collision: float = 10.0
     # Adam per group (code: 5e-3 for every column), no decay (code: plain Adam)
     steps: int = 300  # code: max_iter 300
     lr_translation: float = 5e-3  # m
@@ -52,7 +56,11 @@ class FitOptions(Options):
     start_distance_scale: float = 1.2  # palm at this times the object's support radius along the start direction
     start_distance_offset: float = 0.0  # m, added to that distance
     joint_init: str = "random"  # "random": lower + joint_init_scale * U(0, 1) * range (code); "open": open pose
-    joint_init_scale: float = 0.5
+    # code 0.5 (the lower half of each range); ours 1.0, the whole range. measured on the 3 selection objects (4 hands
+    # x 8 maps, shipped CVAE, force target; bench/results/gendex-finish-selection-jis{0.5,0.75,1.0}-{A,B}-cpu-
+    # 2026-12-18.json): strict 72.9 / 80.2 / 78.1%, usable 38.5 / 47.9 / 45.8%, diversity of the strict-held grasps
+    # (pooled per hand) Shadow 0.181 / 0.221 / 0.282, Allegro 0.218 / 0.239 / 0.250 rad; only 1.0 reaches 0.25 on both
+    joint_init_scale: float = 1.0
     # final check (planner.final_check): valid = penetration <= max_penetration_mm and >= min_contact_links
     contact_distance: float = 0.005  # m
     max_penetration_mm: float = 1.0
