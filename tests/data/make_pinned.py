@@ -89,8 +89,9 @@ def record(device="cpu"):
     from warpgrasp.gendex import FitOptions, fit_contact_map
 
     # the fit as recorded: arg-mins every step and E_pen on the BVH (issue 18 made both CPU speed-ups defaults,
-    # contact_rematch_every=10 and object_field=True; tests/test_gendex_fit_speed.py covers them)
-    exact = FitOptions(contact_rematch_every=1, object_field=False)
+    # contact_rematch_every=10 and object_field=True; tests/test_gendex_fit_speed.py covers them), start joints in
+    # the lower half and no finger barrier (the defaults before 2026-12-18; tests/test_contact_maps.py covers the new)
+    exact = FitOptions(contact_rematch_every=1, object_field=False, joint_init_scale=0.5, weight_self_collision=0.0)
     f = fit_contact_map(jaw, box, target, num_starts=3, steps=5, seed=0, return_all=True, options=exact)
     out.update(fit_pose=f.pose, fit_energy=f.energy, fit_mae=f.terms["contact_mae"])
 
