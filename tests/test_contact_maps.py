@@ -133,7 +133,7 @@ def test_fit_recovers_a_known_contact_map(jaw, box):
 
 def test_start_joints_cover_the_scaled_range(box):
     """joint_init_scale S draws start joints uniformly in [lower, lower + S x range]: the default (1.0) spans the
-    whole range, GenDexGrasp's 0.5 only its lower half; generate's --joint-init-scale reaches the fit's options."""
+    whole range, GenDexGrasp's 0.5 only its lower half."""
     hand = wg.load_hand("allegro")
     lo, hi = hand.dof_lower, hand.dof_upper
     for scale in (0.5, 1.0):
