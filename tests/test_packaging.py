@@ -20,6 +20,18 @@ def test_every_subpackage_is_listed_in_pyproject():
     assert found <= listed, f"missing from pyproject packages: {sorted(found - listed)}"
 
 
+def test_every_data_folder_is_listed_in_pyproject():
+    """Each hand folder and the weights are listed too, or setuptools warns once per folder on every install."""
+    pyproject = os.path.join(ROOT, "pyproject.toml")
+    if not os.path.isfile(pyproject):
+        pytest.skip("not a source checkout")
+    listed = set(re.findall(r'"(warpgrasp(?:\.\w+)*)"', open(pyproject).read().split("[tool.setuptools]", 1)[1]))
+    hands = os.path.join(ROOT, "hands")
+    found = {"warpgrasp.hands." + d for d in os.listdir(hands) if os.path.isdir(os.path.join(hands, d))
+             and d != "__pycache__"} | {"warpgrasp.cvae.weights"}
+    assert found <= listed, f"missing from pyproject packages: {sorted(found - listed)}"
+
+
 def test_installed_package_has_hands_and_weights():
     assert len(wg.list_hands()) == 8
     from warpgrasp.cvae import SHIPPED_WEIGHTS
