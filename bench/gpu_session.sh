@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # The GPU benchmark session (device machine): the benchmarks the open issues need from a card. Writes under $OUT.
 # Usage there: bash bench/gpu_session.sh <dir of YCB .stl files> [what...]
-#   what: queries profile mesh validate plan fk energy (default: the first five, in that order)
+#   what: queries profile mesh validate plan held gendex fk energy (default: the first seven, in that order)
 # Newton's ModelBuilder.finalize runs a Warp kernel on the CPU, so warp's CPU backend (warp/bin/warp-clang.so) must
 # be installed beside the CUDA one; a wheel install has it, a pack that leaves it out fails in the shake test.
 # SVH=<path of robosuite-models' schunk_svh_right_hand.xml> for "mesh" where robosuite-models is not installed.
 set -u
 OBJ=${1:-.gpu}
 shift || true
-WHAT=${*:-queries profile mesh validate plan}
+WHAT=${*:-queries profile mesh validate plan held gendex}
 export PYTHONUNBUFFERED=1 WARPGRASP_YCB_DIR="$OBJ"
 UNTUNED="010_potted_meat_can 014_lemon 006_mustard_bottle 077_rubiks_cube"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
@@ -26,6 +26,12 @@ for w in $WHAT; do
                 --out validate-untuned-throughput ;;
     plan) T=120 run python bench/plan.py --device cuda:0 --hand barrett --batch 8192 --field on --name plan-barrett-gpu
           T=120 run python bench/plan.py --device cuda:0 --hand shadow --batch 8192 --field on --name plan-shadow-gpu ;;
+    held) for h in barrett allegro shadow; do  # plan_held: valid = held in the strict shake test (the dataset's rate)
+            T=120 run python bench/held_throughput.py --device cuda:0 --hand $h --batch 2048 --repeat 1 \
+              --name held-throughput-$h-gpu
+          done ;;
+    gendex) T=300 run python bench/gendex_eval.py --device cuda:0 --objects all --k 16 --starts 32 --steps 300 \
+              --baseline-num 16 --sim-backend mujoco_cpu ;;  # issue 18's table: the 5 held-out objects, 4 hands
     fk) run python bench/fk.py --device cuda:0 --hand shadow --batch 4096 65536 ;;
     energy) T=80 run python bench/energy.py --device cuda:0 --hands barrett shadow --batch 1024 8192 65536 ;;
     *) echo "unknown part: $w" ;;
