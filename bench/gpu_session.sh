@@ -27,7 +27,8 @@ for w in $WHAT; do
     plan) T=120 run python bench/plan.py --device cuda:0 --hand barrett --batch 8192 --field on --name plan-barrett-gpu
           T=120 run python bench/plan.py --device cuda:0 --hand shadow --batch 8192 --field on --name plan-shadow-gpu ;;
     held) for h in barrett allegro shadow; do  # plan_held: valid = held in the strict shake test (the dataset's rate)
-            # a warm-up and a timed call at 2,048 grasps: Shadow's two shake tests alone take ~100 s on an H200
+            # a warm-up and a timed call at 2,048 grasps: at Shadow's 42-47 strict grasps/s on an H200
+            # (validate-agreement-cuda0-2026-12-16.json) its two shake tests alone take ~100 s
             T=240 run python bench/held_throughput.py --device cuda:0 --hand $h --batch 2048 --repeat 1 \
               --name held-throughput-$h-gpu
           done ;;
