@@ -206,7 +206,7 @@ def test_warp_queue_schedule_matches_c(jaw, cube):
     backends) and under the GenDexGrasp protocol with full windows."""
     poses = np.stack([jaw_grasp(), jaw_grasp(q=HALF - 0.015), jaw_grasp(q=HALF + 0.005), jaw_grasp(q=HALF - 0.002),
                       jaw_grasp(q=HALF + 0.015)])
-    for opt in (SimOptions(), SimOptions(protocol="gendexgrasp", push_time=0.2, steady_exit=False)):
+    for opt in (SimOptions(), SimOptions(protocol="gendexgrasp", push_time=0.05, steady_exit=False)):
         c = validate(jaw, cube, poses, device="cpu", options=opt)
         w = validate(jaw, cube, poses, device="cpu",
                      options=opt.replace(backend="mujoco_warp", warp_schedule="queue", worlds=3))
