@@ -294,26 +294,28 @@ def mesh_grid_kernel(
     ny: int,
     nz: int,
     max_dist: float,
+    first: int,
     # outputs
     values_out: wp.array(dtype=wp.vec4),
 ):
-    """Nodes of one mesh shape's distance grid: vec4(signed distance m, outward unit normal) at origin + h (i, j, k),
-    node = (i ny + j) nz + k, from the mesh's BVH (winding-number sign; the face normal on the surface)."""
-    node = wp.tid()
+    """Nodes first.. of one mesh shape's distance grid: vec4(signed distance m, outward unit normal) at origin + h (i, j,
+    k), node = (i ny + j) nz + k, from the mesh's BVH (winding-number sign; the face normal on the surface);
+    values_out[tid] holds node first + tid, so CPU threads can fill slabs of the grid side by side."""
+    node = wp.tid() + first
     i = node // (ny * nz)
     j = (node // nz) % ny
     k = node % nz
     p = origin + h * wp.vec3(float(i), float(j), float(k))
     q = wp.mesh_query_point_sign_winding_number(mesh, p, max_dist)
     if not q.result:
-        values_out[node] = wp.vec4(max_dist, 0.0, 0.0, 0.0)
+        values_out[node - first] = wp.vec4(max_dist, 0.0, 0.0, 0.0)
         return
     v = p - wp.mesh_eval_position(mesh, q.face, q.u, q.v)
     d = wp.length(v)
     n = wp.mesh_eval_face_normal(mesh, q.face)
     if d > 1.0e-9:
         n = q.sign * v / d
-    values_out[node] = wp.vec4(q.sign * d, n[0], n[1], n[2])
+    values_out[node - first] = wp.vec4(q.sign * d, n[0], n[1], n[2])
 
 
 BOX_SLACK = wp.constant(1.0e-6)  # m added to a hand box's half extent: rounding can never cull a point inside
