@@ -53,8 +53,11 @@ def test_grids_are_cached_by_mesh_and_settings(tmp_path, monkeypatch):
     coarse = hand_grids.mesh_shape_grids(shapes, meshes, "cpu", spacing=0.004)
     assert len(list(tmp_path.glob("hand-grid-*.npy"))) == 2
     assert len(coarse["grid_values"]) < len(built)
+    shifted = hand_grids.mesh_shape_grids(shapes, meshes, "cpu", band=0.0152)  # the origin moves by 0.2 mm
+    assert len(list(tmp_path.glob("hand-grid-*.npy"))) == 3
+    assert not np.allclose(shifted["shape_grid_origin"].numpy(), hand.shapes.shape_grid_origin.numpy())
     hand_grids.mesh_shape_grids(shapes, meshes, "cpu", spacing=0.003, cache=False)
-    assert len(list(tmp_path.glob("hand-grid-*.npy"))) == 2
+    assert len(list(tmp_path.glob("hand-grid-*.npy"))) == 3
 
 
 def test_threaded_build_equals_one_launch(tmp_path):
