@@ -74,8 +74,8 @@ def load_hand(name_or_path, spec=None, device=None, mesh_grids: bool = True) -> 
     Without any spec the fields are inferred and a warning says which (see README, "Hand spec").
     device: Warp device; None picks Warp's default.
     mesh_grids: the search's barriers read mesh shapes from signed-distance grids (warpgrasp.hand_grids; built
-    here on first use, ~1 s per mesh on one CPU core, then read from the disk cache); False queries the meshes'
-    BVHs everywhere.
+    here on first use, 0.3-1.5 s per mesh on one CPU core, then read from the disk cache); False queries the
+    meshes' BVHs everywhere.
     """
     device = resolve_device(device)
     desc_path, spec_path = _find_description(name_or_path)
