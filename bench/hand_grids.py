@@ -59,9 +59,7 @@ def main(argv=None) -> None:
             warnings.simplefilter("ignore")  # no spec beside third-party files: inferred fields
             no_grids, hand = best(lambda: wg.load_hand(path, device=args.device, mesh_grids=False), args.rounds)
             shapes = hand.description.shapes
-            meshes = [wp.Mesh(points=wp.array(s.vertices.astype(np.float32), dtype=wp.vec3, device=args.device),
-                              indices=wp.array(s.faces.astype(np.int32).ravel(), dtype=int, device=args.device),
-                              support_winding_number=True) if s.kind == "mesh" else None for s in shapes]
+            meshes = hand_grids.shape_meshes(shapes, args.device)
             one, g1 = best(lambda: hand_grids.mesh_shape_grids(shapes, meshes, args.device, cache=False, threads=1),
                            args.rounds)
             every, gn = best(lambda: hand_grids.mesh_shape_grids(shapes, meshes, args.device, cache=False),

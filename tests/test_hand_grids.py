@@ -5,7 +5,6 @@ threaded CPU build gives the values of one launch."""
 import os
 
 import numpy as np
-import warp as wp
 
 import warpgrasp
 from warpgrasp import hand_grids
@@ -19,10 +18,7 @@ SPEC = dict(palm_link="palm", approach_axis=[0, 0, 1], palm_offset=[0.01, 0.05],
 
 def _mesh_inputs(hand):
     shapes = hand.description.shapes
-    meshes = [wp.Mesh(points=wp.array(s.vertices.astype(np.float32), dtype=wp.vec3, device="cpu"),
-                      indices=wp.array(s.faces.astype(np.int32).ravel(), dtype=int, device="cpu"),
-                      support_winding_number=True) if s.kind == "mesh" else None for s in shapes]
-    return shapes, meshes
+    return shapes, hand_grids.shape_meshes(shapes, "cpu")
 
 
 def test_grids_are_cached_by_mesh_and_settings(tmp_path, monkeypatch):

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import warp as wp
 
 from .errors import OptionsError
 
-__all__ = ["resolve_device", "check_same_device"]
+__all__ = ["resolve_device", "check_same_device", "cpu_workers"]
 
 
 def resolve_device(device=None) -> str:
@@ -15,6 +17,14 @@ def resolve_device(device=None) -> str:
         return str(wp.get_device(device))
     except Exception as e:
         raise OptionsError(f"unknown or unavailable Warp device {device!r} ({e}); use 'cpu' or 'cuda:N'") from e
+
+
+def cpu_workers(device, threads: int = 0) -> int:
+    """Threads for work split over a device's cores: 1 on CUDA (one stream does the work), else `threads`, else
+    (0 or None) one per core."""
+    if wp.get_device(device).is_cuda:
+        return 1
+    return max(1, int(threads) if threads else (os.cpu_count() or 1))
 
 
 def check_same_device(hand, obj) -> None:

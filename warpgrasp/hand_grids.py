@@ -22,12 +22,13 @@ import os
 import numpy as np
 import warp as wp
 
+from .devices import cpu_workers
 from .io import atomic_write
 from .kernels import hand_shapes
 from .kernels.hand_shapes import mesh_grid_kernel
 from .object_field import field_cache_dir
 
-__all__ = ["mesh_shape_grids", "no_grids", "grid_key", "MESH_GRID_SPACING", "MESH_GRID_BAND", "MESH_GRID_MAX_NODES",
+__all__ = ["mesh_shape_grids", "shape_meshes", "no_grids", "grid_key", "MESH_GRID_SPACING", "MESH_GRID_BAND", "MESH_GRID_MAX_NODES",
            "HAND_GRID_FORMAT"]
 
 MESH_GRID_SPACING = 0.0015  # m. measured (tests/test_energies.py): distance within 0.5 mm of the mesh's in the band
@@ -46,11 +47,18 @@ def no_grids(count: int, device) -> dict:
                 grid_values=wp.zeros(1, dtype=wp.vec4, device=device))
 
 
+def shape_meshes(shapes, device) -> list:
+    """A wp.Mesh (winding numbers on) per mesh shape of shapes (HandDescription shapes), None for primitives."""
+    return [wp.Mesh(points=wp.array(s.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+                    indices=wp.array(s.faces.astype(np.int32).ravel(), dtype=int, device=device),
+                    support_winding_number=True) if s.kind == "mesh" else None for s in shapes]
+
+
 def mesh_shape_grids(shapes, meshes, device, spacing: float = MESH_GRID_SPACING, band: float = MESH_GRID_BAND,
                      max_nodes: int = MESH_GRID_MAX_NODES, cache: bool = True, cache_dir: str | None = None,
                      threads: int = 0) -> dict:
     """HandShapes grid fields for shapes (HandDescription shapes, in HandShapes order) with their wp.Mesh (None for
-    primitives). cache: read / write the disk cache (module docstring; cache_dir overrides its folder). threads: CPU
+    primitives; shape_meshes). cache: read / write the disk cache (module docstring; cache_dir overrides its folder). threads: CPU
     threads of a build (0: one per core; the grid does not depend on it)."""
     count = len(shapes)
     start = np.full(count, -1, np.int32)
@@ -129,7 +137,7 @@ def _build(mesh, lo, h, n, reach, device, threads):
     values)."""
     nodes = int(np.prod(n))
     values = wp.zeros(nodes, dtype=wp.vec4, device=device)
-    workers = 1 if wp.get_device(device).is_cuda else max(1, int(threads or os.cpu_count() or 1))
+    workers = cpu_workers(device, threads)
     edges = np.linspace(0, nodes, workers + 1).astype(int)
 
     def fill(a, b):

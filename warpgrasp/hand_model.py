@@ -12,7 +12,7 @@ from .devices import resolve_device
 from .errors import HandDescriptionError, HandSpecError
 from .hand_description import HandDescription, read_description
 from .hand_geometry import link_fk_numpy, shape_mesh, shape_sdf_numpy
-from .hand_grids import mesh_shape_grids, no_grids
+from .hand_grids import mesh_shape_grids, no_grids, shape_meshes
 from .hand_spec import build_spec, find_spec_file, read_spec, warn_inferred
 from .sampling import sample_surface_fps
 from .kernels.contact_map import group_starts
@@ -133,17 +133,9 @@ def _build(desc: HandDescription, raw: dict, source: str, device: str, mesh_grid
                             "so there are no surface points to plan with")
 
     desc.shapes.sort(key=lambda sh: sh.link)  # stable: per-link shape ranges for link-level culling
-    shape_mesh_ids, keep, meshes = [], [], []
-    for s in desc.shapes:
-        if s.kind == "mesh":
-            m = wp.Mesh(points=wp.array(s.vertices.astype(np.float32), dtype=wp.vec3, device=device),
-                        indices=wp.array(s.faces.astype(np.int32).ravel(), dtype=int, device=device),
-                        support_winding_number=True)
-            keep.append(m)
-            shape_mesh_ids.append(m.id)
-        else:
-            shape_mesh_ids.append(0)
-        meshes.append(m if s.kind == "mesh" else None)
+    meshes = shape_meshes(desc.shapes, device)
+    keep = [m for m in meshes if m is not None]
+    shape_mesh_ids = [0 if m is None else m.id for m in meshes]
     grids = mesh_shape_grids(desc.shapes, meshes, device) if mesh_grids else no_grids(len(desc.shapes), device)
 
     def arr(values, dtype):

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .devices import cpu_workers
 from .errors import ObjectError
 from .io import atomic_write
 from .kernels import field as field_kernels
@@ -88,7 +89,7 @@ def _build(obj, fine_origin, fine_spacing, fine, coarse, coarse_origin, coarse_s
     """Both grids from obj's BVH; on CPU in slabs of x rows over `threads` threads (Warp releases the GIL in a
     launch; every node is computed from its own index, so the slabs give the same values as one launch)."""
     jobs = [(fine_origin, fine_spacing, fine), (coarse_origin, coarse_spacing, coarse)]
-    n = 1 if wp.get_device(obj.device).is_cuda else max(1, int(threads or os.cpu_count() or 1))
+    n = cpu_workers(obj.device, threads)
     if n == 1:
         for origin, h, grid in jobs:
             field_kernels.build_grid(obj.mesh.id, obj.sign_method, origin, h, _BUILD_REACH, grid)

@@ -32,7 +32,6 @@ precomputed signed-distance + normal grid instead of BVH queries; the energies a
 
 from __future__ import annotations
 
-import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -42,7 +41,7 @@ import numpy as np
 import warp as wp
 
 from .contact_maps import GAMMA, SHARPNESS
-from .devices import check_same_device
+from .devices import check_same_device, cpu_workers
 from .kernels import contact_map as cmap_kernels
 from .kernels import energies, matching, optim, scene as scene_kernels
 from .kernels.hand_shapes import hand_box_kernel
@@ -488,10 +487,7 @@ def search_field(obj: ObjectModel, options):
 def worker_threads(device, options, threads: int | None = None) -> int:
     """Worker threads for chunks on `device`: 1 on CUDA (one stream does the work), else `threads`, else
     options.threads (0 or missing: one per core, os.cpu_count())."""
-    if wp.get_device(device).is_cuda:
-        return 1
-    n = getattr(options, "threads", 0) if threads is None else threads
-    return max(1, int(n) if n else (os.cpu_count() or 1))
+    return cpu_workers(device, getattr(options, "threads", 0) if threads is None else threads)
 
 
 _tape_lock = threading.Lock()
