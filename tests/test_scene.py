@@ -133,3 +133,39 @@ def test_refine_recovers_perturbed_grasps_in_13_steps():
     assert after.mean() <= 0.25 * before.mean()
     assert before.mean() >= 5 * planned.energy.mean()  # the perturbation was real
     assert out.metadata["refine_steps"] == 13 and out.metadata["refine_options"]["inner_steps"] == 1
+
+
+def test_scene_finishing_adds_contacts_and_never_loses_a_valid_grasp(scene, jaw):
+    """plan_in_scene ends with the planner's depenetrate + squeeze on the target (the default 1 mm contact rule); a
+    finished pose that fails the scene check replaces a search pose that passed it nowhere, so the same search
+    gives at least as many valid grasps, with more contacts."""
+    opt = wg.PlanOptions(outer_steps=12, inner_steps=10)
+
+    def run(options):
+        return plan_in_scene(jaw, scene.points, scene.normals, scene.labels, target=1, num_grasps=32, seed=0,
+                             options=options, viewpoint=scene.camera_position)
+
+    finished, search_only = run(opt), run(opt.replace(depenetrate_steps=0, squeeze_refine_steps=0))
+    assert len(search_only) == len(finished)
+    assert finished.valid.sum() >= search_only.valid.sum()
+    assert finished.contact_count.mean() > search_only.contact_count.mean()
+
+
+def test_refine_finishes_its_grasps_and_never_makes_a_valid_one_invalid():
+    """refine ends with the planner's finishing steps, so the fingers that the descent leaves hovering close onto the
+    object again (before: refined grasps kept 0.1-0.6 contacts on average and none was valid); a grasp valid as
+    given comes back valid, refined or as given."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hand, obj = wg.load_hand("barrett", device="cpu"), wg.load_object("can", device="cpu")
+    planned = wg.plan(hand, obj, 24, seed=0)
+    assert 2 <= planned.valid.sum() < len(planned)
+    again = refine(hand, obj, planned, steps=13)
+    assert np.all(again.valid[planned.valid])
+    assert again.metadata["refine_kept_input"] <= planned.valid.sum()
+    coarse = _perturb(hand, planned.pose, np.random.default_rng(0))
+    finished = refine(hand, obj, coarse, steps=13)
+    lifted = refine(hand, obj, coarse, steps=13, options=wg.PlanOptions(
+        inner_steps=1, lr_decay=0.9, beta1=0.5, depenetrate_steps=0, squeeze_refine_steps=0))
+    assert lifted.contact_count.mean() < 1.0  # the descent alone leaves the fingers off the surface
+    assert finished.contact_count.mean() >= lifted.contact_count.mean() + 0.5

@@ -74,7 +74,10 @@ def record(device="cpu"):
 
     coarse = out["barrett_pose"].copy()
     coarse[:, :3] += [0.01, -0.01, 0.005]
-    r = wg.refine(barrett, can, coarse, steps=3)
+    from warpgrasp.scene.refine import REFINE_OPTIONS
+
+    r = wg.refine(barrett, can, coarse, steps=3,  # refine's defaults without its finishing steps (see OLD)
+                  options=wg.PlanOptions(**REFINE_OPTIONS, squeeze_refine_steps=0, depenetrate_steps=0))
     out.update(refine_pose=r.pose, refine_energy=r.energy)
 
     from warpgrasp.scene import plan_in_scene

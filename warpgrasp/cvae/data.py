@@ -398,8 +398,8 @@ def _read_dataset_dir(path: str, keep: str = "success") -> ContactMapData:
         else:
             poses.append(np.full((int(rows.sum()), 9), np.nan, dtype=np.float32))
     if not maps:
-        raise CVAEError(f"{path}: no shard holds contact maps (key contact_map); generate the dataset with contact "
-                        f"maps on")
+        raise CVAEError(f"{path}: no shard holds contact maps (key contact_map); generate the dataset with them: "
+                        f"warpgrasp dataset ... --contact-maps")
     maps = np.concatenate(maps)
     idx = np.concatenate(idx)
     if len(maps) == 0:

@@ -29,6 +29,7 @@ import numpy as np
 import warp as wp
 
 from ..checks import empty_grasps, final_check, is_valid
+from ..depenetrate import depenetrate
 from ..devices import check_same_device
 from ..errors import ObjectError, OptionsError
 from ..grasps import Grasps
@@ -42,6 +43,7 @@ from ..pregrasp import pregrasp_poses
 from ..squeeze_force import squeeze_targets
 from ..search import PLAN_TERMS, SCENE_TERMS, chunk_size, chunks, descend, evaluate
 from ..seeds import seed_options, seed_poses
+from ..squeeze import squeeze_refine
 from ..types import HandModel, ObjectModel, SceneObstacles
 
 __all__ = ["plan_in_scene", "scene_check", "fit_table_plane", "SceneObstacles", "build_obstacles", "SCENE_TERMS"]
@@ -171,6 +173,20 @@ def optimize_in_scene(hand, obj, scene: SceneObstacles, pose, opt: PlanOptions, 
     steps = opt.total_steps if steps is None else int(steps)
     return descend(hand, obj, pose, opt, steps, opt.inner_steps, PLAN_TERMS + SCENE_TERMS, obstacles=scene,
                    cuda_graph=opt.cuda_graph)
+
+
+def finish_in_scene(hand, obj, scene: SceneObstacles, pose, opt: PlanOptions, clearance=DEFAULT_CLEARANCE):
+    """The planner's finishing steps on the target (warpgrasp.depenetrate, then warpgrasp.squeeze: fingers closed
+    onto the surface, where the search leaves them hovering beyond the 1 mm contact distance). Neither step sees the
+    obstacles or the table, so a grasp keeps its finished pose only where that pose passes the scene check or its
+    search pose did not: finishing never turns a valid scene grasp into an invalid one."""
+    if len(pose) == 0:
+        return pose
+    finished = squeeze_refine(hand, obj, depenetrate(hand, obj, pose, opt), opt)
+    was_valid = _scene_valid(scene_check(hand, obj, scene, pose, opt), opt, clearance)
+    now_valid = _scene_valid(scene_check(hand, obj, scene, finished, opt), opt, clearance)
+    keep_search = was_valid & ~now_valid
+    return np.where(keep_search[:, None], pose, finished)
 
 
 def evaluate_scene_energy(hand, obj, scene, pose, opt):
@@ -344,6 +360,7 @@ def plan_in_scene(hand: HandModel, points, normals, labels, target: int, num_gra
     rng = np.random.default_rng(seed)
     seeds = _scene_seeds(hand, obj, scene, num_grasps, rng, opt) if num_grasps else np.zeros((0, hand.pose_size))
     pose = optimize_in_scene(hand, obj, scene, seeds, opt) if len(seeds) else seeds
+    pose = finish_in_scene(hand, obj, scene, pose, opt, clearance)
     grasps = assemble_scene(hand, obj, scene, pose, opt, clearance)
     grasps.metadata.update(plan_metadata(hand, obj, opt, seed, num_grasps, len(seeds), time.perf_counter() - t0))
     grasps.metadata.update(frame="scene", target_label=target, target_points=int(visible), completed_points=int(len(t_pts) - visible),
