@@ -12,7 +12,8 @@ valid grasps by the scene check (target, obstacles, table, clearance), the mean 
 of the valid ones and of all hold in the default strict shake test on the target's TRUE mesh (the scene's object
 alone: the shake test has no neighbours or table). Refinement: Barrett on the shipped can, the planner's grasps perturbed
 by 1-2 cm, 10 degrees and 0.2 rad (as tests/test_scene.py), refined for 13 steps; and the planner's own grasps
-refined as they are. Writes bench/results/<--name>-<device>-<date>.json (atomic).
+refined as they are. "alone": each object of the first scene alone on the table, plan_in_scene against plan() on
+the true mesh without a table. Writes bench/results/<--name>-<device>-<date>.json (atomic).
 """
 
 from __future__ import annotations
@@ -91,6 +92,33 @@ def scene_rows(hands, num, sim, device):
     return rows
 
 
+def alone_rows(hands, num, sim, device):
+    """Each object of the CLI scene alone on the table: plan_in_scene against plan() on the true mesh, whose grasps
+    may pass through the table (counted: the hand's check samples more than 1 mm below it)."""
+    import warpgrasp as wg
+    from warpgrasp.scene import make_scene, plan_in_scene
+
+    rows = []
+    for name in SCENES["cli"]:
+        cloud = make_scene([name], seed=0)
+        true_obj = wg.load_object(cloud.true_meshes()[0], device=device, name=name)
+        for hand_name in hands:
+            hand = wg.load_hand(hand_name, device=device)
+            g = plan_in_scene(hand, cloud.points, cloud.normals, cloud.labels, target=1, num_grasps=num, seed=0,
+                              viewpoint=cloud.camera_position)
+            ok = held(hand, true_obj, g, sim)
+            m = wg.plan(hand, true_obj, num, seed=0)
+            ok_m = held(hand, true_obj, m, sim)
+            pts, _ = wg.hand_samples(hand, m.pose, "check")
+            clear = pts[..., 2].min(axis=1) >= -1e-3
+            rows.append({"object": name, "hand": hand_name, "scene grasps": len(g), "scene valid": int(g.valid.sum()),
+                         "scene held": int(ok.sum()), "mesh grasps": len(m), "mesh valid": int(m.valid.sum()),
+                         "mesh held": int(ok_m.sum()), "mesh clear of the table": int(clear.sum()),
+                         "mesh held and clear": int((ok_m & clear).sum())})
+            print(rows[-1], flush=True)
+    return rows
+
+
 def refine_rows(num, sim, device):
     import numpy as np
 
@@ -125,7 +153,7 @@ def main():
     p.add_argument("--threads", type=int, default=2, help="MuJoCo C threads of the shake test")
     p.add_argument("--device", default="cpu")
     p.add_argument("--name", default="scene-quality", help="result file name (before -<device>-<date>.json)")
-    p.add_argument("--parts", nargs="+", default=["scene", "refine"], choices=["scene", "refine"])
+    p.add_argument("--parts", nargs="+", default=["scene", "alone", "refine"], choices=["scene", "alone", "refine"])
     args = p.parse_args()
     warnings.simplefilter("ignore")
     from warpgrasp.sim import SimOptions
@@ -133,13 +161,14 @@ def main():
     sim = SimOptions(threads=args.threads)
     t0 = time.perf_counter()
     scene = scene_rows(args.hands, args.num, sim, args.device) if "scene" in args.parts else []
+    alone = alone_rows(args.hands, args.num, sim, args.device) if "alone" in args.parts else []
     refined = refine_rows(2 * args.num, sim, args.device) if "refine" in args.parts else []
-    for rows in (scene, refined):
+    for rows in (scene, alone, refined):
         if rows:
             print(markdown(rows, list(rows[0])))
     path = save(args.name, args.device, {
         "machine": machine(args.device), "args": vars(args), "protocol": sim.protocol, "scenes": SCENES,
-        "scene": scene, "refine": refined, "seconds": time.perf_counter() - t0})
+        "scene": scene, "alone": alone, "refine": refined, "seconds": time.perf_counter() - t0})
     print("wrote", path)
 
 
