@@ -161,3 +161,59 @@ def test_grasp_file_of_another_hand(tmp_path):
     with pytest.raises(GraspFileError, match="file is for hand 'other'"):
         wg.Grasps.load(tmp_path / "g.npz", hand=hand)
     assert not any(f.endswith(".tmp.npz") for f in os.listdir(tmp_path))
+
+
+def test_grasp_file_of_a_newer_format_or_with_bad_arrays(tmp_path):
+    import json
+
+    g = wg.Grasps("jaw", ("x",), np.tile([0, 0, 0, 1, 0, 0, 0, 1, 0, 0.0], (3, 1)), energy=np.arange(3.0))
+    g.save(tmp_path / "g.npz")
+    data = dict(np.load(tmp_path / "g.npz"))
+    meta = json.loads(str(data["metadata"]))
+
+    def write(name, **change):
+        np.savez(tmp_path / name, **{**data, **change})
+        return tmp_path / name
+
+    newer = write("newer.npz", metadata=np.array(json.dumps({**meta, "format_version": 99})))
+    with pytest.raises(GraspFileError, match="format 99; this warpgrasp reads format 1"):
+        wg.Grasps.load(newer)
+    with pytest.raises(GraspFileError, match=r"'energy' has shape \(1,\).*one number row per grasp \(3\)"):
+        wg.Grasps.load(write("short.npz", energy=np.zeros(1)))
+    with pytest.raises(GraspFileError, match="not a warpgrasp grasp file"):
+        wg.Grasps.load(write("objects.npz", energy=np.array([None, 1, "a"], dtype=object)))
+    assert np.allclose(wg.Grasps.load(tmp_path / "g.npz").energy, [0, 1, 2])
+
+
+def test_counts_and_seeds_must_be_whole_numbers(jaw):
+    from warpgrasp.errors import OptionsError
+
+    for bad in (dict(outer_steps=2.5), dict(inner_steps=1.5), dict(fc_contacts=2.5), dict(squeeze_refine_steps=0.5)):
+        with pytest.raises(OptionsError, match=f"PlanOptions.{next(iter(bad))} must be a whole number"):
+            wg.PlanOptions(**bad)
+    assert type(wg.PlanOptions(outer_steps=3.0).outer_steps) is int
+    cube = wg.load_object("cube", device="cpu")
+    for seed in (-1, 1.5, "a", None):
+        with pytest.raises(OptionsError, match="seed must be"):
+            wg.plan(jaw, cube, 1, seed=seed)
+
+
+def test_object_too_large_for_a_field_falls_back_to_the_bvh(jaw):
+    """A 1 m box's field would take 5.5 GB: the search warns and queries the BVH instead of allocating it."""
+    from warpgrasp.errors import FieldTooLargeError
+    from warpgrasp.object_field import object_field
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        big = wg.load_object(trimesh.creation.box((1.0, 1.0, 1.0)), device="cpu", name="crate")
+    with pytest.raises(FieldTooLargeError, match=r"'crate' is 1 x 1 x 1 m across: .* 5,470 MB \(limit 512 MB"):
+        object_field(big, cache=False)
+    with pytest.warns(UserWarning, match="queries the mesh's BVH instead"):
+        g = wg.plan(jaw, big, 2, seed=0, options=wg.PlanOptions(outer_steps=1, inner_steps=3))
+    assert len(g) == 2 and np.all(np.isfinite(g.energy))
+
+
+def test_spec_dict_with_a_typo_is_refused(tmp_path):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J])
+    with pytest.raises(HandSpecError, match=r"unknown keys \['palm_lnk'\]"):
+        load(path, spec={"palm_lnk": "a"})

@@ -46,7 +46,8 @@ def proof_field(obj: ObjectModel, opt):
         return None
     if obj.sign_method != ObjectModel.SIGN_NORMAL:
         return None
-    return search_field(obj, opt).struct
+    field = search_field(obj, opt)
+    return None if field is None else field.struct
 
 
 def measure(hand: HandModel, obj: ObjectModel, pose: np.ndarray, opt, depths: bool = True,

@@ -19,6 +19,10 @@ class ObjectError(WarpGraspError):
     """An object mesh or point cloud cannot be used (empty, NaN, degenerate, ...)."""
 
 
+class FieldTooLargeError(ObjectError):
+    """An object's distance field would exceed the memory limit (an object metres across, or a mesh in mm)."""
+
+
 class GraspFileError(WarpGraspError):
     """A grasp file or array does not match the hand (wrong shape, other hand's DOF, ...)."""
 

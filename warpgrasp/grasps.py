@@ -140,6 +140,23 @@ class Grasps:
             raise GraspFileError(f"{path}: 'pose' holds {pose.dtype} values; grasp poses must be numbers")
         if pose.ndim != 2:
             raise GraspFileError(f"{path}: 'pose' has shape {tuple(pose.shape)}; grasp poses must be [B, 9 + dof]")
+        version = meta.get("format_version", FORMAT_VERSION)
+        if isinstance(version, bool) or not isinstance(version, int) or version > FORMAT_VERSION:
+            raise GraspFileError(f"{path}: grasp file format {version!r}; this warpgrasp reads format "
+                                 f"{FORMAT_VERSION} and older (a newer warpgrasp wrote it? upgrade)")
+        B = len(pose)
+        try:  # every other array: numbers, one entry per grasp (a file edited by hand or another tool)
+            for k in data.files:
+                if k == "metadata" or k == "pose":
+                    continue
+                a = data[k]
+                if a.dtype.kind not in "fiub" or a.ndim < 1 or len(a) != B:
+                    raise GraspFileError(f"{path}: '{k}' has shape {tuple(a.shape)} and dtype {a.dtype}; every "
+                                         f"array needs one number row per grasp ({B})")
+        except GraspFileError:
+            raise
+        except Exception as e:
+            raise GraspFileError(f"{path}: not a warpgrasp grasp file ({e})") from e
         dof_names = tuple(meta.get("dof_names", ()))
         if hand is not None:
             if pose.ndim != 2 or pose.shape[1] != hand.pose_size:

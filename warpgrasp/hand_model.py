@@ -13,7 +13,7 @@ from .errors import HandDescriptionError, HandSpecError
 from .hand_description import HandDescription, read_description
 from .hand_geometry import link_fk_numpy, shape_mesh, shape_sdf_numpy
 from .hand_grids import mesh_shape_grids, no_grids, shape_meshes
-from .hand_spec import build_spec, find_spec_file, read_spec, warn_inferred
+from .hand_spec import SPEC_KEYS, build_spec, find_spec_file, read_spec, warn_inferred
 from .sampling import sample_surface_fps
 from .kernels.contact_map import group_starts
 from .kernels.hand_shapes import HandShapes
@@ -85,6 +85,9 @@ def load_hand(name_or_path, spec=None, device=None, mesh_grids: bool = True) -> 
     if isinstance(spec, (str, os.PathLike)):
         spec_path, raw = os.fspath(spec), read_spec(os.fspath(spec))
     elif isinstance(spec, dict):
+        unknown = set(spec) - SPEC_KEYS
+        if unknown:  # the same rule as a spec.yaml's
+            raise HandSpecError(f"spec: unknown keys {sorted(unknown)}; allowed: {sorted(SPEC_KEYS)}")
         raw = {**raw, **spec}
     elif spec is not None:
         raise HandSpecError(f"spec must be a path or a dict, got {type(spec).__name__}")

@@ -8,7 +8,8 @@ The search reads it instead of BVH closest-point queries when PlanOptions.object
 always queries the full mesh. Cache: `<cache_dir>/<sha256 of vertices, faces, sign rule, grid sizes>.npz`,
 cache_dir = the argument, else $WARPGRASP_FIELD_CACHE, else ~/.cache/warpgrasp/fields; written atomically (a
 reader never sees half a file; two writers of the same field write the same bytes). A file that does not load
-is rebuilt.
+is rebuilt. A field over MAX_FIELD_MB is refused (FieldTooLargeError): the search and the fit then query the
+BVH instead, with a warning (an object of 0.45 m or more at the default spacing, or a mesh in millimetres).
 """
 
 from __future__ import annotations
@@ -21,14 +22,16 @@ import numpy as np
 import warp as wp
 
 from .devices import cpu_workers
-from .errors import ObjectError
+from .errors import FieldTooLargeError, ObjectError
 from .io import atomic_write
 from .kernels import field as field_kernels
 from .types import ObjectModel
 
-__all__ = ["ObjectFieldData", "object_field", "field_cache_dir", "field_key", "FIELD_FORMAT"]
+__all__ = ["ObjectFieldData", "object_field", "field_cache_dir", "field_key", "FIELD_FORMAT", "MAX_FIELD_MB",
+           "field_or_none"]
 
 FIELD_FORMAT = 1  # bump when the grid layout or the build changes: old cache files are then never read
+MAX_FIELD_MB = 512.0  # both grids, float32 vec4 per node: a 0.1 m YCB object takes ~20 MB at 1.5 mm
 # Build every node against the BVH out to this distance (m): far nodes of the coarse grid still find the surface.
 _BUILD_REACH = 10.0
 
@@ -107,6 +110,18 @@ def _build(obj, fine_origin, fine_spacing, fine, coarse, coarse_origin, coarse_s
             f.result()
 
 
+def field_or_none(obj: ObjectModel, **grid) -> ObjectFieldData | None:
+    """object_field(obj, **grid), or None with a warning where the field would be too large: callers then query
+    the BVH (slower, the same energies to the field's accuracy)."""
+    import warnings
+
+    try:
+        return object_field(obj, **grid)
+    except FieldTooLargeError as e:
+        warnings.warn(f"{e}; the search queries the mesh's BVH instead", stacklevel=3)
+        return None
+
+
 def object_field(obj: ObjectModel, spacing: float = 0.0015, band: float = 0.025, coarse_spacing: float = 0.005,
                  reach: float = 0.1, cache: bool = True, cache_dir: str | None = None,
                  threads: int = 0) -> ObjectFieldData:
@@ -125,6 +140,12 @@ def object_field(obj: ObjectModel, spacing: float = 0.0015, band: float = 0.025,
         return hit[1]
     fo, fshape = _grid(obj.bbox_min, obj.bbox_max, band, spacing)
     co, cshape = _grid(obj.bbox_min, obj.bbox_max, reach, coarse_spacing)
+    mb = 16 * (np.prod(fshape, dtype=np.float64) + np.prod(cshape, dtype=np.float64)) / 2**20
+    if mb > MAX_FIELD_MB:
+        size = " x ".join(f"{v:.3g}" for v in np.asarray(obj.bbox_max) - np.asarray(obj.bbox_min))
+        raise FieldTooLargeError(f"object '{obj.name}' is {size} m across: its distance field at {1e3 * spacing:g} mm "
+                                 f"would take {mb:,.0f} MB (limit {MAX_FIELD_MB:g} MB; a mesh in millimetres needs "
+                                 f"scale=0.001)")
     path = os.path.join(field_cache_dir(cache_dir), f"{key}.npz") if cache else ""
     fine = coarse = None
     built, seconds = False, 0.0

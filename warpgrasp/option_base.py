@@ -17,6 +17,7 @@ with the `check_*` helpers below for the common rules, so every options class wo
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TypeVar
 
 from .errors import OptionsError
@@ -55,6 +56,10 @@ def check_numbers(opts, skip=(), allow_bool: bool = True) -> None:
         v = getattr(opts, f.name)
         if (not allow_bool and isinstance(v, bool)) or not isinstance(v, (int, float)) or v != v:
             raise OptionsError(f"{cls}.{f.name} must be a number, got {v!r}")
+        if f.type in ("int", int) and not isinstance(v, bool) and not (math.isfinite(v) and v == int(v)):
+            raise OptionsError(f"{cls}.{f.name} must be a whole number, got {v!r}")
+        if f.type in ("int", int) and not isinstance(v, (bool, int)):
+            object.__setattr__(opts, f.name, int(v))  # 3.0 -> 3: counts feed range() and array shapes
 
 
 def check_positive(opts, names) -> None:

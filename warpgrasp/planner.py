@@ -153,6 +153,7 @@ def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, devi
     if not isinstance(opt, PlanOptions):
         raise OptionsError(f"options must be a PlanOptions, got {type(opt).__name__}")
     num_grasps = whole_number(num_grasps, "num_grasps")
+    seed = whole_number(seed, "seed")
     _check_size(hand, opt, num_grasps)
     if device is not None and resolve_device(device) != hand.device:
         raise OptionsError(f"device '{device}' differs from the hand's '{hand.device}'; load the hand and object with "

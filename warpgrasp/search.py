@@ -477,10 +477,11 @@ def chunks(total: int, per_chunk: int, multiple: int = 1):
 
 
 def search_field(obj: ObjectModel, options):
-    """The object field the search reads for obj under options (object_field's grid sizes from the options)."""
-    from .object_field import object_field
+    """The object field the search reads for obj under options (object_field's grid sizes from the options), or
+    None (the BVH) where it would be too large (object_field.field_or_none)."""
+    from .object_field import field_or_none
 
-    return object_field(obj, spacing=float(options.field_spacing), band=float(options.field_band),
+    return field_or_none(obj, spacing=float(options.field_spacing), band=float(options.field_band),
                         coarse_spacing=float(options.field_coarse_spacing), reach=float(options.match_max_distance))
 
 

@@ -36,7 +36,7 @@ from ..errors import OptionsError
 from ..grasps import Grasps
 from ..kernels import contact_map as ck
 from ..kinematics import check_pose
-from ..object_field import object_field
+from ..object_field import field_or_none
 from ..object_model import search_object
 from ..options import PlanOptions
 from ..pregrasp import pregrasp_poses
@@ -139,8 +139,8 @@ def fit_field(obj: ObjectModel, options: FitOptions):
     field_band (the coarse grid, for far points the fit never queries, as small as it goes); built from the full
     mesh once and cached on disk (warpgrasp.object_field)."""
     band = float(options.field_band)
-    return object_field(obj, spacing=float(options.field_spacing), band=band, coarse_spacing=max(band, 0.005),
-                        reach=band)
+    return field_or_none(obj, spacing=float(options.field_spacing), band=band, coarse_spacing=max(band, 0.005),
+                         reach=band)
 
 
 def _check_target(target_map, N: int) -> np.ndarray:

@@ -38,7 +38,7 @@ from ..kernels import scene as scene_kernels
 from ..kinematics import forward_kinematics, hand_samples, to_pose_array, transform_samples
 from ..object_model import estimate_normals, object_from_points
 from ..options import PlanOptions
-from ..planner import plan_metadata
+from ..planner import plan_metadata, whole_number
 from ..pregrasp import pregrasp_poses
 from ..squeeze_force import squeeze_targets
 from ..search import PLAN_TERMS, SCENE_TERMS, chunk_size, chunks, descend, evaluate
@@ -320,6 +320,7 @@ def plan_in_scene(hand: HandModel, points, normals, labels, target: int, num_gra
     num_grasps = int(num_grasps)
     if num_grasps < 0:
         raise OptionsError(f"num_grasps must be >= 0, got {num_grasps}")
+    seed = whole_number(seed, "seed")
     t0 = time.perf_counter()
     pts, nrm, lab, target = _check_inputs(points, normals, labels, target)
     tgt = lab == target
