@@ -63,11 +63,12 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     import warpgrasp as wg
     from warpgrasp.checks import is_valid
+    from warpgrasp.options import options_for_steps
     from warpgrasp.scene.synthetic import resolve_mesh
     from warpgrasp.sim import SimOptions, validate
 
     info = machine(args.device)
-    opt = wg.PlanOptions(outer_steps=max(1, args.steps // 10), inner_steps=10)
+    opt = options_for_steps(args.steps)
     rows, t_all = [], time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -217,3 +217,123 @@ def test_spec_dict_with_a_typo_is_refused(tmp_path):
     path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J])
     with pytest.raises(HandSpecError, match=r"unknown keys \['palm_lnk'\]"):
         load(path, spec={"palm_lnk": "a"})
+
+
+def test_joint_with_equal_limits_is_locked_in_the_planner_and_the_simulator(tmp_path):
+    """lower == upper: the joint becomes fixed at that value (a warning says so); MuJoCo, which refuses a zero
+    range, holds it there, so the simulated link sits where the planner's kinematics put it."""
+    import mujoco
+
+    from warpgrasp.sim import SimOptions
+    from warpgrasp.sim.scene import get_scene, resolve_backend
+
+    joints = [{**J, "lower": 0.3, "upper": 0.3}, {**J, "name": "j2", "parent": "a", "child": "c"}]
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b", "c"], joints)
+    with pytest.warns(UserWarning, match=r"joint 'j1' has lower == upper = 0.3: locked there as a fixed joint"):
+        hand = wg.load_hand(path, device="cpu")
+    assert hand.dof_names == ("j2",)
+    pose = np.array([[0, 0, 0, 1, 0, 0, 0, 1, 0, 0.2]], dtype=np.float32)
+    rot, pos = (a.numpy()[0] for a in wg.forward_kinematics(hand, pose))
+    c, s = np.cos(0.3), np.sin(0.3)
+    b = hand.link_names.index("b")
+    np.testing.assert_allclose(rot[b], [[c, -s, 0], [s, c, 0], [0, 0, 1]], atol=1e-6)
+    np.testing.assert_allclose(pos[b], [0, 0, 0.04], atol=1e-6)
+
+    opt = SimOptions()
+    scene = get_scene(hand, wg.load_object("cube", device="cpu"), opt, *resolve_backend(opt, "cpu"))
+    m, d = scene.mj_model, mujoco.MjData(scene.mj_model)
+    ctrl = np.zeros(m.nu)
+    scene._qpos_ctrl(scene._joint_vector(np.array([0.2])), None, d.qpos, ctrl)
+    mujoco.mj_kinematics(m, d)
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or "" for i in range(m.nbody)]
+    body_b = next(i for i, n in enumerate(names) if n.endswith("b"))
+    body_c = next(i for i, n in enumerate(names) if n.endswith("c"))
+    world_b = d.xmat[body_b].reshape(3, 3)
+    world_c = d.xmat[body_c].reshape(3, 3)
+    np.testing.assert_allclose(world_c.T @ world_b, rot[hand.link_names.index("c")].T @ rot[b], atol=1e-5)
+
+
+def test_joint_with_equal_limits_that_others_mimic_is_refused(tmp_path):
+    joints = [{**J, "lower": 0.3, "upper": 0.3}, {**J, "name": "j2", "parent": "a", "child": "c", "mimic": "j1"},
+              {**J, "name": "j3", "parent": "a", "child": "d"}]
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b", "c", "d"], joints)
+    with pytest.raises(HandDescriptionError, match=r"joint 'j1' has lower == upper = 0.3.*\['j2'\] mimic it"):
+        load(path)
+
+
+def test_mesh_scale_of_zero_is_refused(tmp_path):
+    trimesh.creation.box((0.01, 0.01, 0.01)).export(tmp_path / "tip.stl")
+    extra = ('<link name="m"><collision><geometry><mesh filename="tip.stl" scale="1 0 1"/></geometry></collision>'
+             '</link><joint name="jm" type="fixed"><parent link="b"/><child link="m"/></joint>')
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J], extra)
+    with pytest.raises(HandDescriptionError, match=r"link 'm'.*mesh scale \[1.0, 0.0, 1.0\] must be finite and "
+                                                   r"non-zero"):
+        load(path)
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"barrier": {"object_threshold": "abc"}}, r"barrier.object_threshold must be a number; got 'abc'"),
+    ({"barrier": {"object_threshold": -0.01}}, r"barrier.object_threshold must be within \(0, 0.1\] m; got -0.01"),
+    ({"barrier": 0.005}, r"barrier must be a mapping"),
+    ({"surface_samples_per_link": "many"}, r"surface_samples_per_link must be a whole number; got 'many'"),
+    ({"palm_offset": "x"}, r"palm_offset must be 2 numbers; got 'x'"),
+    ({"approach_axis": [0, 1]}, r"approach_axis must be 3 numbers; got \[0, 1\]"),
+    ({"open_pose": {"j1": "x"}}, r"open_pose\['j1'\] must be a number; got 'x'"),
+    ({"open_pose": "open"}, r"open_pose must be a mapping of joint name -> value"),
+    ({"contact_links": "b"}, r"contact_links must be a list of link names; got 'b'"),
+])
+def test_spec_values_of_the_wrong_type_name_the_key(tmp_path, spec, message):
+    path = write_urdf(tmp_path / "h.urdf", ["a", "b"], [J])
+    with pytest.raises(HandSpecError, match=message):
+        load(path, spec=spec)
+
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(weight_collision=-1.0), "weight_collision must be >= 0"),
+    (dict(weight_point_plane=float("inf")), "weight_point_plane must be finite"),
+    (dict(lr_joint=float("inf")), "lr_joint must be finite"),
+    (dict(seed_retries=-1), "seed_retries must be >= 0"),
+    (dict(seed_tilt_deg=float("inf")), "seed_tilt_deg must be finite"),
+    (dict(seed_tilt_deg=120.0), r"seed_tilt_deg must be within \[0, 90\]"),
+    (dict(fc_contacts=10**6), "fc_contacts must be at most 64"),
+])
+def test_plan_options_out_of_range_are_refused(bad, message):
+    from warpgrasp.errors import OptionsError
+
+    with pytest.raises(OptionsError, match=f"PlanOptions.{message}"):
+        wg.PlanOptions(**bad)
+    assert wg.PlanOptions(max_approach_penetration_mm=float("inf")).max_approach_penetration_mm == float("inf")
+
+
+def test_point_cloud_counts_and_radii_are_checked():
+    pts = np.random.default_rng(0).normal(size=(200, 3)) * 0.03
+    for kw, message in ((dict(num_samples=-5), "num_samples must be a whole number >= 1, got -5"),
+                        (dict(surfel_radius=float("nan")), "surfel_radius must be a finite number > 0, got nan"),
+                        (dict(density=0.0), "density must be a finite number > 0, got 0.0")):
+        with pytest.raises(ObjectError, match=message):
+            wg.ObjectModel.from_points(pts, device="cpu", **kw)
+    with pytest.raises(ObjectError, match="density must be a finite number > 0, got -1"):
+        wg.load_object("cube", device="cpu", density=-1)
+
+
+def test_contact_map_outside_zero_one_is_refused(jaw):
+    from warpgrasp.errors import OptionsError
+
+    cube = wg.load_object("cube", device="cpu")
+    target = np.full(len(cube.surface_points.numpy()), 0.5)
+    target[7] = 255.0
+    with pytest.raises(OptionsError, match=r"target_map row 0 has values in \[0.5, 255\]; contact values must lie "
+                                           r"within \[0, 1\]"):
+        wg.fit_contact_map(jaw, cube, target, num_starts=1, steps=1)
+
+
+def test_steps_flag_runs_exactly_the_steps_asked_or_refuses():
+    from warpgrasp.errors import OptionsError
+    from warpgrasp.options import options_for_steps
+
+    assert options_for_steps(None) == wg.PlanOptions()
+    assert [options_for_steps(n).total_steps for n in (1, 7, 10, 60)] == [1, 7, 10, 60]
+    with pytest.raises(OptionsError, match=r"--steps must be at most 10 or a multiple of 10 .* got 25; e.g. 20 or 30"):
+        options_for_steps(25)
+    with pytest.raises(OptionsError, match="--steps must be a whole number >= 1, got 0"):
+        options_for_steps(0)

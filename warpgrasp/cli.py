@@ -114,15 +114,14 @@ def _cmd_plan(args) -> int:
 
     import warpgrasp as wg
     from warpgrasp.errors import OptionsError
+    from warpgrasp.options import options_for_steps
 
     if args.num < 1:
         raise OptionsError(f"--num must be >= 1, got {args.num}")
-    if args.steps is not None and args.steps < 1:
-        raise OptionsError(f"--steps must be >= 1, got {args.steps}")
     t0 = time.perf_counter()
     hand = wg.load_hand(args.hand, device=args.device)
     obj = wg.load_object(args.object, scale=args.scale, device=hand.device)
-    opts = wg.PlanOptions() if args.steps is None else wg.PlanOptions(outer_steps=max(1, args.steps // 10), inner_steps=10)
+    opts = options_for_steps(args.steps)
     t1 = time.perf_counter()
     if args.validate:  # valid = geometric gate + held in the shake test (warpgrasp.held)
         from warpgrasp.held import plan_held
@@ -188,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     pl.add_argument("--device", default=None, help="cpu or cuda[:N] (default: Warp's default device)")
     pl.add_argument("--scale", type=float, default=1.0, help="object scale (0.001 for millimetre files)")
-    pl.add_argument("--steps", type=int, default=None, help="optimiser steps (default 200 = 20 x 10)")
+    pl.add_argument("--steps", type=int, default=None, help="optimiser steps: up to 10, or a multiple of 10 (default 200 = 20 x 10)")
     pl.add_argument("--out", required=True, help="output .npz")
     pl.add_argument("--validate", action="store_true",
                     help="valid = penetration gate + held in the shake test (warpgrasp.held.plan_held) instead of "

@@ -190,7 +190,11 @@ def _load_mesh_file(path: str, scale, where: str):
     if not np.all(np.isfinite(np.asarray(m.vertices))):
         raise HandDescriptionError(f"{where}: mesh file '{path}' has NaN or infinite vertices")
     m.process()
-    v = np.asarray(m.vertices, dtype=np.float64) * np.asarray(scale, dtype=np.float64)
+    scale = np.asarray(scale, dtype=np.float64)
+    if not np.all(np.isfinite(scale)) or np.any(np.abs(scale) < 1e-9):
+        raise HandDescriptionError(f"{where}: mesh scale {scale.tolist()} must be finite and non-zero on every axis "
+                                   f"(a zero scale flattens '{os.path.basename(path)}' to no volume)")
+    v = np.asarray(m.vertices, dtype=np.float64) * scale
     if not np.all(np.isfinite(v)):
         raise HandDescriptionError(f"{where}: mesh file '{path}' has NaN or infinite vertices (after scale {scale})")
     return v, np.asarray(m.faces, dtype=np.int64)
@@ -228,6 +232,7 @@ def read_urdf(path: str) -> HandDescription:
         mimic = None if j.mimic is None else (j.mimic.joint, float(j.mimic.multiplier or 1.0), float(j.mimic.offset or 0.0))
         raw_joints.append(JointDesc(j.name, j.type, link_names_in.index(j.parent), link_names_in.index(j.child),
                                     origin, axis, lo, hi, mimic))
+    notes = _lock_zero_range_joints(path, raw_joints)
     link_order, joints = _topological(path, link_names_in, raw_joints)
     shapes = []
     for link in robot.links:
@@ -254,7 +259,35 @@ def read_urdf(path: str) -> HandDescription:
         if not np.all(np.isfinite(s.size)) or (s.kind != "mesh" and np.any(s.size[: {"box": 3, "sphere": 1}.get(s.kind, 2)] <= 0)):
             raise HandDescriptionError(f"{s.source}: {s.kind} has a non-positive or invalid size {s.size}")
     name = robot.name or os.path.splitext(os.path.basename(path))[0]
-    return HandDescription(name, path, "urdf", link_order, joints, shapes)
+    return HandDescription(name, path, "urdf", link_order, joints, shapes, notes)
+
+
+def _joint_motion(kind: str, axis: np.ndarray, q: float) -> np.ndarray:
+    """M(q) of the module's joint convention: a rotation by q about axis, or a translation by q * axis."""
+    M = np.eye(4)
+    if kind == "prismatic":
+        M[:3, 3] = q * axis
+    else:
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        M[:3, :3] = np.eye(3) + np.sin(q) * K + (1 - np.cos(q)) * K @ K
+    return M
+
+
+def _lock_zero_range_joints(path: str, joints: list[JointDesc]) -> list[str]:
+    """Repair: a revolute / prismatic joint with lower == upper cannot move, so it becomes a fixed joint at that
+    value (its motion folded into the origin); a simulator refuses a joint of zero range. Returns the notes."""
+    notes = []
+    for j in joints:
+        if j.kind in ("revolute", "prismatic") and j.lower == j.upper:
+            followers = [f.name for f in joints if f.mimic is not None and f.mimic[0] == j.name]
+            if followers:
+                raise HandDescriptionError(
+                    f"{path}: joint '{j.name}' has lower == upper = {j.lower}, so it cannot move, but "
+                    f"{followers} mimic it; give it a range or make the joints fixed")
+            j.origin = j.origin @ _joint_motion(j.kind, j.axis, j.lower)
+            notes.append(f"joint '{j.name}' has lower == upper = {j.lower:g}: locked there as a fixed joint")
+            j.kind, j.axis, j.lower, j.upper, j.mimic = "fixed", np.zeros(3), 0.0, 0.0, None
+    return notes
 
 
 def _topological(path: str, link_names: list[str], joints: list[JointDesc]):

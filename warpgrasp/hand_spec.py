@@ -62,6 +62,25 @@ def read_spec(path: str) -> dict:
     return data
 
 
+def _numbers(source: str, key: str, value, count: int | None = None) -> np.ndarray:
+    """value as float64 numbers (count of them, where given), or a HandSpecError that names the key."""
+    what = "a number" if count == 1 else f"{count} numbers" if count else "a list of numbers"
+    try:
+        out = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise HandSpecError(f"{source}: {key} must be {what}; got {value!r}") from None
+    if (count is not None and out.size != count) or isinstance(value, (str, bytes)):
+        raise HandSpecError(f"{source}: {key} must be {what}; got {value!r}")
+    return out
+
+
+def _whole_number(source: str, key: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(value) or value != int(value):
+        raise HandSpecError(f"{source}: {key} must be a whole number; got {value!r}")
+    return int(value)
+
+
 def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpec:
     """Validate a raw spec dict against the hand description; fill gaps with inferred values."""
     guess = infer_spec(desc, dof_names, lower, upper)
@@ -77,41 +96,59 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
     palm = get("palm_link")
     if palm not in links:
         raise HandSpecError(f"{source}: palm_link '{palm}' is not a link of {desc.path}")
-    axis = np.asarray(get("approach_axis"), dtype=np.float64)
+    axis = _numbers(source, "approach_axis", get("approach_axis"), 3)
     if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
         raise HandSpecError(f"{source}: approach_axis must be 3 finite numbers, not all zero; got {axis.tolist()}")
     axis = axis / np.linalg.norm(axis)
-    offset = tuple(float(v) for v in get("palm_offset"))
+    offset = tuple(_numbers(source, "palm_offset", get("palm_offset"), 2).tolist())
     if len(offset) != 2 or not (0 <= offset[0] <= offset[1]):
         raise HandSpecError(f"{source}: palm_offset must be [min, max] with 0 <= min <= max; got {list(offset)}")
     poses = {}
     for key in ("open_pose", "closed_pose"):
-        pose = dict(get(key))
+        pose = get(key)
+        if not isinstance(pose, dict):
+            raise HandSpecError(f"{source}: {key} must be a mapping of joint name -> value; got {pose!r}")
+        pose = dict(pose)
         for jn, v in pose.items():
             if jn not in dof_names:
                 raise HandSpecError(f"{source}: {key} names joint '{jn}', which is not an independent joint of the hand "
                                     f"(independent joints: {list(dof_names)})")
             i = dof_names.index(jn)
+            v = pose[jn] = float(_numbers(source, f"{key}['{jn}']", v, 1)[0])
             if not (lower[i] - 1e-9 <= float(v) <= upper[i] + 1e-9):
                 raise HandSpecError(f"{source}: {key}['{jn}'] = {v} is outside the joint limits [{lower[i]}, {upper[i]}]")
         for jn in dof_names:  # joints not listed take the inferred value
             pose.setdefault(jn, getattr(guess, key)[jn])
         poses[key] = {k: float(v) for k, v in pose.items()}
-    contact = tuple(get("contact_links"))
+    contact = get("contact_links")
+    if isinstance(contact, str) or not isinstance(contact, (list, tuple)):
+        raise HandSpecError(f"{source}: contact_links must be a list of link names; got {contact!r}")
+    contact = tuple(contact)
     for ln in contact:
         if ln not in links:
             raise HandSpecError(f"{source}: contact_links names '{ln}', which is not a link of {desc.path}")
-    exceptions = tuple(tuple(p) for p in (raw.get("collision_exceptions") or ()))
+    exceptions = raw.get("collision_exceptions") or ()
+    if isinstance(exceptions, str) or not isinstance(exceptions, (list, tuple)):
+        raise HandSpecError(f"{source}: collision_exceptions must be a list of [link, link] pairs; got {exceptions!r}")
+    exceptions = tuple(tuple(p) if isinstance(p, (list, tuple)) else (p,) for p in exceptions)
     for pair in exceptions:
         if len(pair) != 2 or any(ln not in links for ln in pair):
             raise HandSpecError(f"{source}: collision_exceptions entry {list(pair)} must be two existing link names")
-    barrier = dict(raw.get("barrier") or {})
+    barrier = raw.get("barrier") or {}
+    if not isinstance(barrier, dict):
+        raise HandSpecError(f"{source}: barrier must be a mapping (object_threshold, self_threshold); got {barrier!r}")
     unknown = set(barrier) - {"object_threshold", "self_threshold"}
     if unknown:
         raise HandSpecError(f"{source}: barrier has unknown keys {sorted(unknown)}")
+    thresholds = {}
+    for key in ("object_threshold", "self_threshold"):  # d_hat: the barriers are zero beyond it
+        value = float(_numbers(source, f"barrier.{key}", barrier.get(key, getattr(HandSpec, key)), 1)[0])
+        if not 0 < value <= 0.1:
+            raise HandSpecError(f"{source}: barrier.{key} must be within (0, 0.1] m; got {value}")
+        thresholds[key] = value
     counts = {}
     for key in ("surface_samples_per_link", "collision_samples_per_link", "check_samples_per_link"):
-        n = int(raw.get(key, getattr(HandSpec, key)))
+        n = _whole_number(source, key, raw.get(key, getattr(HandSpec, key)))
         if not 1 <= n <= 4096:
             raise HandSpecError(f"{source}: {key} must be between 1 and 4096; got {n}")
         counts[key] = n
@@ -125,9 +162,7 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
         description=desc.path, palm_link=palm, approach_axis=tuple(axis.tolist()), palm_offset=offset,
         open_pose=poses["open_pose"], closed_pose=poses["closed_pose"], contact_links=contact,
         collision_exceptions=exceptions,
-        object_threshold=float(barrier.get("object_threshold", HandSpec.object_threshold)),
-        self_threshold=float(barrier.get("self_threshold", HandSpec.self_threshold)),
-        name=str(raw.get("name") or desc.name), inferred=tuple(inferred), **counts, **shares,
+        **thresholds, name=str(raw.get("name") or desc.name), inferred=tuple(inferred), **counts, **shares,
     )
 
 

@@ -50,7 +50,10 @@ def to_pose_array(hand: HandModel, pose, requires_grad: bool = False) -> wp.arra
 
 def forward_kinematics(hand: HandModel, pose: wp.array, link_rot: wp.array | None = None,
                        link_pos: wp.array | None = None):
-    """Link frames of B grasps: (link_rot mat33 [B, L], link_pos vec3 [B, L]) in the object frame."""
+    """Link frames of B grasps: (link_rot mat33 [B, L], link_pos vec3 [B, L]) in the object frame.
+    pose: a Warp array [B, 9 + dof], or numpy (checked and copied to the hand's device)."""
+    if not isinstance(pose, wp.array):
+        pose = to_pose_array(hand, pose)
     B = pose.shape[0]
     rg = pose.requires_grad
     if link_rot is None:

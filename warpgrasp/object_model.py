@@ -73,6 +73,7 @@ def load_object(path_or_trimesh, scale: float = 1.0, device=None, num_samples: i
         raise ObjectError(f"{source}: the mesh is empty (no triangles)")
     if not (np.isfinite(scale) and scale > 0):
         raise ObjectError(f"scale must be a positive number, got {scale}")
+    density = _check_positive("density", density)
     v = np.asarray(mesh.vertices, dtype=np.float64)
     if not np.all(np.isfinite(v)):
         bad = int(np.argwhere(~np.all(np.isfinite(v), axis=1))[0, 0])
@@ -141,12 +142,25 @@ def _face_cross(mesh) -> np.ndarray:
     return np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
 
 
+def _check_positive(name: str, value) -> float:
+    """value as a finite float > 0, or an ObjectError that names it."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(value) and value > 0):
+        raise ObjectError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _check_count(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(value) or value != int(value) or value < 1:
+        raise ObjectError(f"num_samples must be a whole number >= 1, got {value!r}")
+    return int(value)
+
+
 def _surface_samples(mesh, count: int, rng):
     from .sampling import sample_surface
 
-    count = int(count)
-    if count < 1:
-        raise ObjectError(f"num_samples must be >= 1, got {count}")
+    count = _check_count(count)
     p, n, f = sample_surface(mesh.vertices, mesh.faces, max(count * 10, 4096), rng)
     idx = farthest_point_sampling(p, count)
     return p[idx], n[idx], f[idx]
@@ -218,6 +232,11 @@ def object_from_points(points, normals=None, name: str = "points", device=None, 
     from scipy.spatial import cKDTree
 
     device = resolve_device(device)
+    density = _check_positive("density", density)
+    if surfel_radius is not None:
+        surfel_radius = _check_positive("surfel_radius", surfel_radius)
+    if num_samples is not None:
+        num_samples = _check_count(num_samples)
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ObjectError(f"points must have shape [N, 3], got {tuple(pts.shape)}")

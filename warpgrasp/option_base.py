@@ -44,8 +44,9 @@ class Options:
         return dataclasses.replace(self, **changes)
 
 
-def check_numbers(opts, skip=(), allow_bool: bool = True) -> None:
-    """Every field of `opts` except those in `skip` is an int or float and not NaN.
+def check_numbers(opts, skip=(), allow_bool: bool = True, allow_inf=()) -> None:
+    """Every field of `opts` except those in `skip` is an int or float, not NaN, and finite unless it is named in
+    `allow_inf` (where inf means "no limit"): an infinite step size or weight would fill a search with NaNs.
 
     allow_bool=False also refuses True / False (bool is an int in Python) in every field checked.
     """
@@ -56,6 +57,8 @@ def check_numbers(opts, skip=(), allow_bool: bool = True) -> None:
         v = getattr(opts, f.name)
         if (not allow_bool and isinstance(v, bool)) or not isinstance(v, (int, float)) or v != v:
             raise OptionsError(f"{cls}.{f.name} must be a number, got {v!r}")
+        if not math.isfinite(v) and f.name not in allow_inf and f.type not in ("int", int):
+            raise OptionsError(f"{cls}.{f.name} must be finite, got {v!r}")
         if f.type in ("int", int) and not isinstance(v, bool) and not (math.isfinite(v) and v == int(v)):
             raise OptionsError(f"{cls}.{f.name} must be a whole number, got {v!r}")
         if f.type in ("int", int) and not isinstance(v, (bool, int)):

@@ -9,9 +9,11 @@ from dataclasses import dataclass
 from .errors import OptionsError
 from .option_base import Options, check_nonnegative, check_numbers, check_positive, check_within
 
-__all__ = ["PlanOptions", "LEGACY_CHECK"]
+__all__ = ["PlanOptions", "LEGACY_CHECK", "options_for_steps"]
 
 SQUEEZE_MODES = ("force", "fraction")  # PlanOptions.squeeze_mode
+INFINITE_OK = ("max_penetration_mm", "max_self_penetration_mm", "max_approach_penetration_mm", "grad_clip")  # inf: off
+MAX_FC_CONTACTS = 64  # the contact choice costs O(K^2 P) per grasp and step: 10^6 contacts would never finish
 
 # The validity rule before issue 16 (warpgrasp 0.x up to commit 9e19c19): a link touches within 5 mm; no finger
 # count, no wrench test. PlanOptions(**LEGACY_CHECK) or options.replace(**LEGACY_CHECK) reproduces its `valid`.
@@ -129,7 +131,7 @@ class PlanOptions(Options):
 
     def __post_init__(self):
         # cuda_graph is a bool: bools pass as numbers here
-        check_numbers(self, skip=("squeeze_mode", "seed_spread", "seed_narrow_roll"))
+        check_numbers(self, skip=("squeeze_mode", "seed_spread", "seed_narrow_roll"), allow_inf=INFINITE_OK)
         if self.squeeze_mode not in SQUEEZE_MODES:
             raise OptionsError(f"PlanOptions.squeeze_mode must be one of {SQUEEZE_MODES}, got {self.squeeze_mode!r}")
         check_positive(self, ["outer_steps", "inner_steps", "lr_translation", "lr_rotation", "lr_joint",
@@ -150,7 +152,14 @@ class PlanOptions(Options):
         check_nonnegative(self, ["torsional_friction", "joint_slack", "prismatic_slack", "min_contact_fingers",
                                  "min_wrench_resistance", "max_approach_penetration_mm", "squeeze_refine_steps", "squeeze_refine_bisections",
                                  "squeeze_refine_penetration_mm", "depenetrate_steps",
-                                 "depenetrate_retreat_mm"])
+                                 "depenetrate_retreat_mm", "seed_retries", "weight_point_plane", "weight_normal",
+                                 "weight_force_closure", "weight_joint_limit", "weight_collision",
+                                 "weight_self_collision", "pregrasp_backoff", "max_penetration_mm",
+                                 "max_self_penetration_mm", "min_contact_links"])
+        check_within(self, ["seed_tilt_deg"], 0.0, 90.0)  # past 90 the approach axis points away from the surface
+        if self.fc_contacts > MAX_FC_CONTACTS:
+            raise OptionsError(f"PlanOptions.fc_contacts must be at most {MAX_FC_CONTACTS} (the paper uses 4), "
+                               f"got {self.fc_contacts}")
         if self.threads < 0 or self.threads != int(self.threads):
             raise OptionsError(f"PlanOptions.threads must be a whole number >= 0 (0: one per core), got {self.threads}")
         if not (0 < self.beta1 < 1 and 0 < self.beta2 < 1 and 0 < self.lr_decay <= 1):
@@ -159,3 +168,20 @@ class PlanOptions(Options):
     @property
     def total_steps(self) -> int:
         return self.outer_steps * self.inner_steps
+
+
+def options_for_steps(steps: int | None, flag: str = "--steps") -> PlanOptions:
+    """PlanOptions that run exactly `steps` optimiser steps (the CLIs' --steps): up to 10 as one re-matching
+    round, otherwise steps / 10 rounds of the default 10. Other counts are refused, not rounded."""
+    if steps is None:
+        return PlanOptions()
+    inner = PlanOptions.inner_steps
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise OptionsError(f"{flag} must be a whole number >= 1, got {steps!r}")
+    if steps <= inner:
+        return PlanOptions(outer_steps=1, inner_steps=steps)
+    if steps % inner:
+        raise OptionsError(f"{flag} must be at most {inner} or a multiple of {inner} (nearest points are re-matched "
+                           f"every {inner} steps), got {steps}; e.g. {steps - steps % inner} or "
+                           f"{steps - steps % inner + inner}")
+    return PlanOptions(outer_steps=steps // inner, inner_steps=inner)

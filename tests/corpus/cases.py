@@ -140,7 +140,7 @@ CASES = [
     Case("grasps_nan", "grasps", "grasps_nan.npz", E, GFE, r"row 1 contains NaN"),
     Case("grasps_degenerate_rotation", "grasps", "grasps_degenerate_rotation.npz", E, GFE, r"row 0: the rotation part"),
     Case("grasps_parallel_rotation", "grasps", "grasps_parallel_rotation.npz", E, GFE, r"row 2: the rotation part"),
-    Case("grasps_energy_mismatch", "grasps", "grasps_energy_mismatch.npz", E, GFE, r"'energy' has 5 entries for 3 grasps"),
+    Case("grasps_energy_mismatch", "grasps", "grasps_energy_mismatch.npz", E, GFE, r"'energy' has shape \(5,\).*one number row per grasp \(3\)"),
     Case("grasps_no_metadata", "grasps", "grasps_no_metadata.npz", E, GFE, r"not a warpgrasp grasp file"),
     Case("grasps_bad_metadata", "grasps", "grasps_bad_metadata.npz", E, GFE, r"not a warpgrasp grasp file"),
     Case("grasps_string_pose", "grasps", "grasps_string_pose.npz", E, GFE, r"grasps_string_pose\.npz: .*numbers"),

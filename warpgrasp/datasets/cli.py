@@ -43,13 +43,10 @@ def _cmd_generate(args) -> int:
         return _err(f"unexpected argument {args.path!r} (generate takes --out DIR)")
     if missing:
         return _err(f"the following arguments are required: {', '.join(missing)}")
-    from ..options import PlanOptions
-
+    from ..options import options_for_steps
     from ..sim import SimOptions
 
-    popt = None
-    if args.steps is not None:
-        popt = PlanOptions(outer_steps=max(1, args.steps // 10), inner_steps=10)
+    popt = None if args.steps is None else options_for_steps(args.steps)
     sim = {k: v for k, v in (("protocol", args.protocol), ("backend", args.sim_backend),
                              ("threads", args.sim_threads)) if v is not None}
     sopt = SimOptions(**sim) if sim else None
@@ -178,7 +175,7 @@ def _add_arguments(d) -> None:
                    help="shake-test backend (default auto: mujoco_warp on a GPU, MuJoCo C on the CPU)")
     g.add_argument("--sim-threads", type=int, default=None, help="MuJoCo C threads (default: every CPU core)")
     g.add_argument("--scale", type=float, default=1.0, help="object scale (0.001 for millimetre files)")
-    g.add_argument("--steps", type=int, default=None, help="optimiser steps (default 200 = 20 x 10)")
+    g.add_argument("--steps", type=int, default=None, help="optimiser steps: up to 10, or a multiple of 10 (default 200 = 20 x 10)")
     g.add_argument("--ray", action="store_true", help="run the tasks on Ray (pip install ray)")
     g.add_argument("--address", default=None, help="Ray cluster address (auto = the running cluster); default: "
                                                    "start a local Ray")

@@ -153,6 +153,11 @@ def _check_target(target_map, N: int) -> np.ndarray:
     if not np.all(np.isfinite(t)):
         raise OptionsError(f"target_map row {int(np.argwhere(~np.all(np.isfinite(t), axis=1))[0, 0])} has NaN or "
                            f"infinite values")
+    outside = (t < -1e-6) | (t > 1 + 1e-6)
+    if outside.any():  # C(o) lies in [0, 1]: a map of other units (0-255, logits) would fit nonsense
+        row = int(np.argwhere(outside.any(axis=1))[0, 0])
+        raise OptionsError(f"target_map row {row} has values in [{t[row].min():.4g}, {t[row].max():.4g}]; contact "
+                           f"values must lie within [0, 1]")
     return t
 
 

@@ -95,7 +95,7 @@ class FitOptions(Options):
 
     def __post_init__(self):
         check_numbers(self, skip=("contact_loss", "joint_init", "start_direction", "object_field", "squeeze_mode"),
-                      allow_bool=False)
+                      allow_bool=False, allow_inf=("max_penetration_mm", "grad_clip"))  # inf: no limit
         if not isinstance(self.object_field, bool):
             raise OptionsError(f"FitOptions.object_field must be True or False, got {self.object_field!r}")
         if self.contact_loss not in ("l1", "l2"):

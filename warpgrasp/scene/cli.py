@@ -25,14 +25,9 @@ REFINE_EXAMPLES = """examples:
 
 
 def _plan_options(steps):
-    import warpgrasp as wg
-    from warpgrasp.errors import OptionsError
+    from warpgrasp.options import options_for_steps
 
-    if steps is None:
-        return wg.PlanOptions()
-    if steps < 1:
-        raise OptionsError(f"--steps must be >= 1, got {steps}")
-    return wg.PlanOptions(outer_steps=max(1, steps // 10), inner_steps=10)
+    return options_for_steps(steps)
 
 
 def cmd_make_scene(args) -> int:
@@ -139,7 +134,7 @@ def register(subparsers) -> None:
     p.add_argument("--target", type=int, required=True, help="instance label to grasp (1..K; 0 is the table)")
     p.add_argument("--num", type=int, default=32, help="number of grasps (seeds) to optimise (default 32)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 200 = 20 x 10)")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps: up to 10, or a multiple of 10 (default 200 = 20 x 10)")
     p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: Warp's default device)")
     p.add_argument("--out", required=True, help="output grasp file (.npz)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")

@@ -413,10 +413,18 @@ class Scene:
         jidx = {name_to_joint[n]: i for i, n in enumerate(hand.dof_names)}
         self.mimic = []  # (follower coord, index of the leader in dof_names, c0, c1)
         self.hand_dofs = []  # (coord, dof, type) of every 1-dof hand joint
+        self.locked = []  # (coord, value) of joints with lower == upper
         for j in range(j0, j1):
             jt = b.joint_type[j]
             if jt in (newton.JointType.PRISMATIC, newton.JointType.REVOLUTE):
                 self.hand_dofs.append((b.joint_q_start[j], b.joint_qd_start[j], jt))
+                d = b.joint_qd_start[j]
+                lo, hi = float(b.joint_limit_lower[d]), float(b.joint_limit_upper[d])
+                if j not in jidx and b.joint_mimic_joint[j] < 0 and lo == hi:
+                    # locked by the hand description (hand_description._lock_zero_range_joints): MuJoCo refuses a
+                    # zero range, so it gets 1e-6 either side and its drive holds it at the value
+                    self.locked.append((b.joint_q_start[j], lo))
+                    b.joint_limit_lower[d], b.joint_limit_upper[d] = lo - 1e-6, hi + 1e-6
             elif jt not in (newton.JointType.FIXED,):
                 raise OptionsError(f"hand '{hand.name}': joint '{b.joint_label[j]}' has type {jt}; only fixed, "
                                    "revolute and prismatic hand joints can be simulated")
@@ -506,6 +514,8 @@ class Scene:
             q[c] = np.clip(qi[k], lo, hi)
         for c, r, c0, c1 in self.mimic:
             q[c] = c0 + c1 * q[self.indep[r][0]]
+        for c, value in self.locked:
+            q[c] = value
         return q
 
     def _qpos_ctrl(self, q: np.ndarray, wrist: np.ndarray | None, qpos: np.ndarray, ctrl: np.ndarray):
