@@ -337,3 +337,16 @@ def test_steps_flag_runs_exactly_the_steps_asked_or_refuses():
         options_for_steps(25)
     with pytest.raises(OptionsError, match="--steps must be a whole number >= 1, got 0"):
         options_for_steps(0)
+
+
+def test_sim_options_refuse_infinite_times_and_fractional_counts():
+    from warpgrasp.errors import OptionsError
+    from warpgrasp.sim import SimOptions
+
+    for bad, message in ((dict(settle_time=float("inf")), "settle_time must be finite"),
+                         (dict(push_accel=float("inf")), "push_accel must be finite"),
+                         (dict(worlds=2.5), "worlds must be a whole number, got 2.5")):
+        with pytest.raises(OptionsError, match=f"SimOptions.{message}"):
+            SimOptions(**bad)
+    assert type(SimOptions(worlds=8.0).worlds) is int
+    assert SimOptions(max_drift=float("inf")).max_drift == float("inf")  # a limit: inf turns it off

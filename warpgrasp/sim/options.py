@@ -22,6 +22,8 @@ BACKENDS = ("auto", "mujoco_cpu", "mujoco_warp")
 COLLISIONS = ("auto", "hull", "decomposition")
 DECOMPOSITIONS = ("vhacd", "coacd")
 SQUEEZE = ("pose", "step", "off")
+# limits where inf means "no limit"; any other infinite time, force or count would never end or fill with NaNs
+_INFINITE_OK = ("max_drift", "max_rotation", "max_settle_drift", "max_start_penetration")
 _STRINGS = ("protocol", "warp_schedule", "backend", "collision", "decomposition", "solver", "integrator", "cone",
             "squeeze", "drift_reference", "pregrasp")
 _TUPLES = ("hand_solref", "hand_solimp")
@@ -142,6 +144,12 @@ class SimOptions(Options):
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
             if not isinstance(v, (int, float)) or v != v:
                 raise OptionsError(f"SimOptions.{f.name} must be a number, got {v!r}")
+            if v in (float("inf"), float("-inf")) and f.name not in _INFINITE_OK:
+                raise OptionsError(f"SimOptions.{f.name} must be finite, got {v!r}")
+            if "int" in str(f.type).split(" | ") and not isinstance(v, bool):
+                if v != int(v):
+                    raise OptionsError(f"SimOptions.{f.name} must be a whole number, got {v!r}")
+                object.__setattr__(self, f.name, int(v))  # 3.0 -> 3: counts feed range() and array shapes
         choices = {"backend": BACKENDS, "collision": COLLISIONS, "decomposition": DECOMPOSITIONS,
                    "squeeze": SQUEEZE, "cone": ("elliptic", "pyramidal"),
                    "drift_reference": ("start", "settled"), "pregrasp": ("grasps", "open"),
