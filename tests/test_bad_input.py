@@ -350,3 +350,102 @@ def test_sim_options_refuse_infinite_times_and_fractional_counts():
             SimOptions(**bad)
     assert type(SimOptions(worlds=8.0).worlds) is int
     assert SimOptions(max_drift=float("inf")).max_drift == float("inf")  # a limit: inf turns it off
+
+
+def test_torch_interop_refuses_integer_tensors_numpy_and_nan_poses(jaw):
+    torch = pytest.importorskip("torch")
+    import warpgrasp.torch as wt
+    from warpgrasp.errors import OptionsError
+
+    cube = wg.load_object("cube", device="cpu")
+    good = torch.tensor([[0, 0, 0.1, 1, 0, 0, 0, 1, 0] + [0.0] * jaw.dof])
+    with pytest.raises(OptionsError, match="pose has dtype torch.int64; it must be a floating-point tensor"):
+        wt.contact_map_torch(jaw, cube, good.long())
+    with pytest.raises(OptionsError, match="pose must be a torch tensor, got ndarray"):
+        wt.contact_map_torch(jaw, cube, good.numpy())
+    for bad in (good.clone().fill_(float("nan")), torch.zeros_like(good)):
+        with pytest.raises(OptionsError, match="pose row 0 has NaN / infinite values or a degenerate rotation"):
+            wt.contact_map_torch(jaw, cube, bad)
+    with pytest.raises(OptionsError, match="contact_map has dtype torch.int32"):
+        wt.contact_map_error_torch(torch.zeros((2, 10), dtype=torch.int32), torch.zeros((2, 10)))
+    with pytest.raises(OptionsError, match="pose has no rows"):
+        wt.hand_energy_torch(jaw, cube, good[:0])
+    assert wt.contact_map_torch(jaw, cube, good).shape == (1, 2048)
+
+
+def test_counts_and_seeds_outside_plan_are_checked(jaw):
+    from warpgrasp.errors import OptionsError
+    from warpgrasp.scene import make_scene, refine
+
+    cube = wg.load_object("cube", device="cpu")
+    pose = wg.plan(jaw, cube, 1, seed=0, options=wg.PlanOptions(outer_steps=1, inner_steps=2)).pose
+    for bad in (float("nan"), "x", 2.7, -1):
+        with pytest.raises(OptionsError, match="steps must be"):
+            refine(jaw, cube, pose, steps=bad)
+    target = np.full(len(cube.surface_points.numpy()), 0.5)
+    for kw, message in ((dict(num_starts=1.5), "num_starts must be a whole number"),
+                        (dict(num_starts=0), "num_starts must be >= 1"), (dict(seed=-1), "seed must be >= 0")):
+        with pytest.raises(OptionsError, match=message):
+            wg.fit_contact_map(jaw, cube, target, steps=1, **{"num_starts": 1, **kw})
+    for kw, message in ((dict(seed=-1), "seed must be >= 0"), (dict(width=0), "width must be >= 8"),
+                        (dict(fov_deg=180.0), r"fov_deg must be a number within \[1, 170\]"),
+                        (dict(noise_mm=float("nan")), "noise_mm must be a number"),
+                        (dict(objects=[3]), "objects must be names or mesh paths")):
+        with pytest.raises(OptionsError, match=f"make_scene {message}" if "must be a number" in message
+                           else message):
+            make_scene(**{"objects": ["cube"], **kw})
+
+
+def test_cvae_sampling_refuses_empty_chunks():
+    pytest.importorskip("torch")
+    from warpgrasp.cvae import SHIPPED_WEIGHTS, load_model, sample_contact_maps
+    from warpgrasp.cvae.model import CVAEError
+
+    model = load_model(SHIPPED_WEIGHTS, device="cpu")
+    cube = wg.load_object("cube", device="cpu")
+    for kw, message in ((dict(chunk=0), r"chunk \(maps per batch\) must be >= 1"),
+                        (dict(seed=1.5), "seed must be a whole number")):
+        with pytest.raises(CVAEError, match=message):
+            sample_contact_maps(model, cube, 2, **kw)
+
+
+def test_grasps_refuse_rows_that_would_not_load_back(tmp_path):
+    from warpgrasp.io import atomic_write
+
+    pose = np.zeros((2, 10))
+    for kw, message in ((dict(pregrasp=np.zeros((3, 4))), r"'pregrasp' has shape \(3, 4\); it must match"),
+                        (dict(terms={"e": np.zeros(5)}), r"term 'e' has shape \(5,\); it needs one entry per grasp")):
+        with pytest.raises(GraspFileError, match=message):
+            wg.Grasps("x", ("a",), pose, **kw)
+    with pytest.raises(GraspFileError, match=r"grasp poses have shape \(2, 2, 10\)"):
+        wg.Grasps("x", ("a",), np.zeros((2, 2, 10)))
+    wg.Grasps("x", ("a",), pose).save(tmp_path / "g.npz")
+    with pytest.raises(GraspFileError, match="hand must be a HandModel"):
+        wg.Grasps.load(tmp_path / "g.npz", hand="barrett")
+    with pytest.raises(IsADirectoryError, match="is a folder; give the path of a file"):
+        atomic_write(tmp_path, lambda tmp: None)
+
+
+def test_loaders_and_planner_name_wrong_argument_types(jaw, tmp_path):
+    from warpgrasp.errors import OptionsError
+
+    cube = wg.load_object("cube", device="cpu")
+    with pytest.raises(OptionsError, match=r"hand must be a HandModel \(wg.load_hand\('parallel_jaw'\)"):
+        wg.plan("parallel_jaw", cube, 2)
+    with pytest.raises(OptionsError, match="hand must be a HandModel"):
+        wg.plan(cube, jaw, 2)
+    with pytest.raises(HandSpecError, match="hand spec file not found"):
+        wg.load_hand("parallel_jaw", spec=str(tmp_path / "nope.yaml"), device="cpu")
+    with pytest.raises(ObjectError, match="scale must be a finite number > 0"):
+        wg.load_object("cube", scale=[1, 2, 3], device="cpu")
+    with pytest.raises(ObjectError, match="load_object takes a mesh file path.*got PointCloud"):
+        wg.load_object(trimesh.PointCloud(np.random.default_rng(0).normal(size=(50, 3))), device="cpu")
+    with pytest.raises(ObjectError, match="num_samples must be at most 16,384"):
+        wg.load_object("cube", num_samples=10**7, device="cpu")
+    pts = np.random.default_rng(0).normal(size=(200, 3)) * 0.03
+    with pytest.raises(ObjectError, match="viewpoint must be 3 finite numbers"):
+        wg.ObjectModel.from_points(pts, viewpoint=(0, 0), device="cpu")
+    with pytest.raises(OptionsError, match="sharpness must be a finite number > 0"):
+        wg.contact_map(jaw, cube, np.array([[0, 0, 0.1, 1, 0, 0, 0, 1, 0, 0.0]]), sharpness=float("nan"))
+    g = wg.plan(jaw, cube, 1, seed=0, options=wg.PlanOptions(outer_steps=1, inner_steps=2))
+    np.testing.assert_allclose(wg.contact_map(jaw, cube, g), wg.contact_map(jaw, cube, g.pose))

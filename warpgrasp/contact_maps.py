@@ -95,9 +95,13 @@ def contact_map_device(hand: HandModel, pose: wp.array, points: wp.array, normal
 def contact_map(hand: HandModel, obj: ObjectModel, pose, points=None, normals=None, gamma: float = GAMMA,
                 sharpness: float = SHARPNESS) -> np.ndarray:
     """Contact maps float64 [B, N] of grasp vectors pose [B, 9 + dof] (numpy or device array) on the object's
-    surface samples (default) or on the given points [N, 3] with outward normals [N, 3]."""
+    surface samples (default) or on the given points [N, 3] with outward normals [N, 3]. pose may be a Grasps."""
     if hand.device != obj.device:
         raise OptionsError(f"hand is on '{hand.device}' but object on '{obj.device}'; load both on one device")
+    for name, value, low in (("gamma", gamma, 0.0), ("sharpness", sharpness, 1e-12)):  # gamma 0: plain distance
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(value) and value >= low):
+            raise OptionsError(f"{name} must be a finite number {'>= 0' if low == 0 else '> 0'}, got {value!r}")
     pts, nrm = object_points(obj, points, normals)
     pose_wp = to_pose_array(hand, pose)
     if pose_wp.shape[0] == 0:

@@ -28,6 +28,12 @@ def cpu_workers(device, threads: int = 0) -> int:
 
 
 def check_same_device(hand, obj) -> None:
-    """Raise OptionsError unless the hand and the object live on one device."""
+    """Raise OptionsError unless hand is a HandModel and obj an ObjectModel on one device."""
+    from .types import HandModel, ObjectModel
+
+    if not isinstance(hand, HandModel):
+        raise OptionsError(f"hand must be a HandModel (wg.load_hand({hand!r}) loads one), got {type(hand).__name__}")
+    if not isinstance(obj, ObjectModel):
+        raise OptionsError(f"object must be an ObjectModel (wg.load_object(...) loads one), got {type(obj).__name__}")
     if hand.device != obj.device:
         raise OptionsError(f"hand is on '{hand.device}' but object on '{obj.device}'; load both on one device")

@@ -42,6 +42,8 @@ class Grasps:
 
     def __post_init__(self):
         self.pose = np.atleast_2d(np.asarray(self.pose, dtype=np.float64))
+        if self.pose.ndim != 2:
+            raise GraspFileError(f"grasp poses have shape {self.pose.shape}; they must be [B, 9 + dof]")
         B, D = self.pose.shape
         if D != 9 + len(self.dof_names):
             raise GraspFileError(f"grasp poses have {D} columns; hand '{self.hand_name}' with {len(self.dof_names)} "
@@ -50,6 +52,13 @@ class Grasps:
             v = getattr(self, key)
             if v is not None and len(v) != B:
                 raise GraspFileError(f"'{key}' has {len(v)} entries for {B} grasps")
+        for key in ("pregrasp", "squeeze"):  # save() would write a file that load() refuses
+            v = getattr(self, key)
+            if v is not None and np.shape(v) != (B, D):
+                raise GraspFileError(f"'{key}' has shape {np.shape(v)}; it must match the poses' {(B, D)}")
+        for k, v in self.terms.items():
+            if np.ndim(v) < 1 or len(v) != B:
+                raise GraspFileError(f"term '{k}' has shape {np.shape(v)}; it needs one entry per grasp ({B})")
 
     def __len__(self) -> int:
         return len(self.pose)
@@ -128,6 +137,8 @@ class Grasps:
         path = os.fspath(path)
         if not os.path.isfile(path):
             raise GraspFileError(f"grasp file not found: {path}")
+        if hand is not None and not hasattr(hand, "pose_size"):
+            raise GraspFileError(f"hand must be a HandModel (wg.load_hand(...)), got {type(hand).__name__} {hand!r}")
         try:
             data = np.load(path, allow_pickle=False)
             meta = json.loads(str(data["metadata"]))

@@ -49,6 +49,8 @@ def read_spec(path: str) -> dict:
     """Parse spec.yaml into a plain dict (unknown keys refused, so typos do not pass silently)."""
     import yaml
 
+    if not os.path.isfile(path):
+        raise HandSpecError(f"hand spec file not found: {path}")
     try:
         with open(path) as f:
             data = yaml.safe_load(f) or {}

@@ -17,6 +17,8 @@ def atomic_write(path: str, write) -> None:
     `.<name>.<pid>.tmp<ext>`; it is removed when `write` raises.
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise IsADirectoryError(f"{path} is a folder; give the path of a file to write")
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     base, ext = os.path.splitext(os.path.basename(path))

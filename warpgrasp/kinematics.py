@@ -16,7 +16,12 @@ __all__ = ["check_pose", "to_pose_array", "forward_kinematics", "transform_sampl
 
 
 def check_pose(hand: HandModel, pose: np.ndarray, what: str = "pose") -> np.ndarray:
-    """Validate a [B, 9 + dof] pose array for this hand; returns it as float64."""
+    """Validate a [B, 9 + dof] pose array (or the poses of a Grasps of this hand); returns it as float64."""
+    if hasattr(pose, "dof_names") and hasattr(pose, "pose"):  # a Grasps
+        if len(pose.dof_names) and tuple(pose.dof_names) != tuple(hand.dof_names):
+            raise GraspFileError(f"{what}: the grasps are for hand '{pose.hand_name}' (joints differ from "
+                                 f"'{hand.name}')")
+        pose = pose.pose
     pose = np.asarray(pose, dtype=np.float64)
     if pose.ndim == 1:
         pose = pose[None]

@@ -54,6 +54,9 @@ def load_object(path_or_trimesh, scale: float = 1.0, device=None, num_samples: i
 
     device = resolve_device(device)
     notes = []
+    if not isinstance(path_or_trimesh, (trimesh.Trimesh, str, os.PathLike)):
+        raise ObjectError(f"load_object takes a mesh file path, a shipped name or a trimesh.Trimesh, got "
+                          f"{type(path_or_trimesh).__name__} (a point cloud: ObjectModel.from_points)")
     if isinstance(path_or_trimesh, trimesh.Trimesh):
         mesh, source = path_or_trimesh.copy(), "trimesh"
         name = name or "object"
@@ -71,8 +74,7 @@ def load_object(path_or_trimesh, scale: float = 1.0, device=None, num_samples: i
             source, name = p, name or os.path.splitext(os.path.basename(p))[0]
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or len(mesh.vertices) == 0:
         raise ObjectError(f"{source}: the mesh is empty (no triangles)")
-    if not (np.isfinite(scale) and scale > 0):
-        raise ObjectError(f"scale must be a positive number, got {scale}")
+    scale = _check_positive("scale", scale)  # one number: a per-axis scale would distort the object's mass
     density = _check_positive("density", density)
     v = np.asarray(mesh.vertices, dtype=np.float64)
     if not np.all(np.isfinite(v)):
@@ -150,10 +152,18 @@ def _check_positive(name: str, value) -> float:
     return float(value)
 
 
+# farthest point sampling from 10x as many candidates grows with the square of the count: 8,000 samples took 15 s
+# on the 2-core CPU, 10^7 would never finish (the planner and the CVAE use 2,048)
+MAX_SAMPLES = 16384
+
+
 def _check_count(value) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
             or not np.isfinite(value) or value != int(value) or value < 1:
         raise ObjectError(f"num_samples must be a whole number >= 1, got {value!r}")
+    if value > MAX_SAMPLES:
+        raise ObjectError(f"num_samples must be at most {MAX_SAMPLES:,} (farthest point sampling grows with the "
+                          f"square of the count), got {int(value):,}")
     return int(value)
 
 
@@ -190,6 +200,10 @@ def estimate_normals(points: np.ndarray, k: int = 16, viewpoint=None) -> np.ndar
     else away from the cloud's centroid (right for a whole, roughly star-shaped object)."""
     from scipy.spatial import cKDTree
 
+    if viewpoint is not None:
+        vp = np.asarray(viewpoint, dtype=np.float64) if np.size(viewpoint) == 3 else None
+        if vp is None or not np.all(np.isfinite(vp)):
+            raise ObjectError(f"viewpoint must be 3 finite numbers (a camera position, m), got {viewpoint!r}")
     k = int(min(k, len(points)))
     _, idx = cKDTree(points).query(points, k=k)
     nb = points[idx] - points[idx].mean(axis=1, keepdims=True)

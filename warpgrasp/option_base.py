@@ -22,7 +22,7 @@ from typing import TypeVar
 
 from .errors import OptionsError
 
-__all__ = ["Options", "check_numbers", "check_positive", "check_nonnegative", "check_within"]
+__all__ = ["Options", "check_numbers", "check_positive", "check_nonnegative", "check_within", "whole_number"]
 
 T = TypeVar("T", bound="Options")
 
@@ -85,3 +85,16 @@ def check_within(opts, names, low: float = 0.0, high: float = 1.0) -> None:
         if not low <= getattr(opts, name) <= high:
             raise OptionsError(f"{type(opts).__name__}.{name} must be within [{low:g}, {high:g}], "
                                f"got {getattr(opts, name)}")
+
+
+def whole_number(value, name: str, minimum: int = 0, error=OptionsError) -> int:
+    """A count or seed given by the caller: an int (or a float / numpy number with no fraction) >= minimum."""
+    try:
+        ok = not isinstance(value, bool) and float(value) == int(value)
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise error(f"{name} must be a whole number, got {value!r}")
+    if int(value) < minimum:
+        raise error(f"{name} must be >= {minimum}, got {int(value)}")
+    return int(value)

@@ -21,6 +21,7 @@ from .errors import OptionsError
 from .grasps import Grasps
 from .kinematics import check_pose
 from .object_model import SEARCH_MESH_FACES, search_object
+from .option_base import whole_number
 from .options import PlanOptions
 from .pregrasp import pregrasp_poses, squeeze_poses
 from .search import PLAN_TERMS, adam_groups, chunk_size, chunks, descend, evaluate_energy, memory_per_pose, search_field
@@ -56,19 +57,6 @@ def optimize(hand: HandModel, obj: ObjectModel, pose: np.ndarray, options: PlanO
     if bar:
         bar.close()
     return out
-
-
-def whole_number(value, name: str) -> int:
-    """A count given by the caller: an int (or a float / numpy number with no fraction) >= 0."""
-    try:
-        ok = not isinstance(value, bool) and float(value) == int(value)
-    except (TypeError, ValueError, OverflowError):
-        ok = False
-    if not ok:
-        raise OptionsError(f"{name} must be a whole number, got {value!r}")
-    if int(value) < 0:
-        raise OptionsError(f"{name} must be >= 0, got {int(value)}")
-    return int(value)
 
 
 def _check_size(hand, opt, num_grasps: int) -> None:
@@ -152,6 +140,7 @@ def plan(hand: HandModel, obj: ObjectModel, num_grasps: int, seed: int = 0, devi
     opt = options or PlanOptions()
     if not isinstance(opt, PlanOptions):
         raise OptionsError(f"options must be a PlanOptions, got {type(opt).__name__}")
+    check_same_device(hand, obj)
     num_grasps = whole_number(num_grasps, "num_grasps")
     seed = whole_number(seed, "seed")
     _check_size(hand, opt, num_grasps)

@@ -41,13 +41,31 @@ def _stream(dev):
     return contextlib.nullcontext()
 
 
+def _float_tensor(name: str, t):
+    """t must be a floating-point torch tensor (an integer map or pose would come back truncated)."""
+    import torch
+
+    if not isinstance(t, torch.Tensor):
+        raise OptionsError(f"{name} must be a torch tensor, got {type(t).__name__} (the numpy API: warpgrasp."
+                           "contact_maps / warpgrasp.plan)")
+    if not t.dtype.is_floating_point:
+        raise OptionsError(f"{name} has dtype {t.dtype}; it must be a floating-point tensor (e.g. pose.float())")
+
+
 def _pose_in(hand, pose):
     import torch
 
+    _float_tensor("pose", pose)
     if pose.ndim != 2 or pose.shape[1] != hand.pose_size:
         raise OptionsError(f"pose has shape {tuple(pose.shape)}; hand '{hand.name}' needs [B, {hand.pose_size}]")
     dev = _wp_device(hand, pose)
     p32 = pose.detach().to(torch.float32).contiguous()
+    a1, a2 = p32[:, 3:6], p32[:, 6:9]
+    bad = ~torch.isfinite(p32).all(dim=1) | (torch.linalg.norm(torch.linalg.cross(a1, a2), dim=1) < 1e-9)
+    if len(p32) and bool(bad.any()):  # one host sync; NaN or a zero rotation would come back as NaN maps
+        row = int(torch.nonzero(bad)[0, 0])
+        raise OptionsError(f"pose row {row} has NaN / infinite values or a degenerate rotation (columns 3..8 zero "
+                           "or parallel)")
     g32 = torch.zeros_like(p32)
     return dev, p32, g32, wp.from_torch(p32, dtype=wp.float32, grad=g32, requires_grad=True)
 
@@ -104,6 +122,8 @@ class _EnergyRunner:
 
         dev, p32, g32, pose_wp = _pose_in(self.hand, pose)
         B = p32.shape[0]
+        if B == 0:
+            raise OptionsError("pose has no rows: the energy needs at least one grasp")
         with _stream(dev), wp.ScopedDevice(dev):
             search = Search(self.hand, self.obj, pose_wp, self.opt, PLAN_TERMS)
             out_t = torch.zeros(B, dtype=torch.float32, device=pose.device)
@@ -155,6 +175,8 @@ def _build():
 
         @staticmethod
         def forward(ctx, contact_map, target_map, loss, weight):
+            _float_tensor("contact_map", contact_map)
+            _float_tensor("target_map", target_map)
             if contact_map.ndim != 2 or target_map.shape != contact_map.shape:
                 raise OptionsError(f"contact_map and target_map must both be [B, N], got {tuple(contact_map.shape)} "
                                    f"and {tuple(target_map.shape)}")

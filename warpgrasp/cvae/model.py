@@ -38,6 +38,7 @@ import torch
 import torch.nn as nn
 
 from warpgrasp.errors import WarpGraspError
+from warpgrasp.option_base import whole_number
 
 __all__ = ["ContactCVAEConfig", "ContactCVAE", "PointMLP", "kl_divergence", "normalise_points",
            "sharpen_maps", "CVAEError", "save_checkpoint", "read_checkpoint", "load_model",
@@ -330,9 +331,9 @@ def sample_contact_maps(model, obj, k: int, seed: int = 0, sharpen: bool = True,
         model = load_model(model)
     if not isinstance(model, ContactCVAE):
         raise CVAEError(f"model must be a ContactCVAE or a checkpoint path, got {type(model).__name__}")
-    k = int(k)
-    if k < 1:
-        raise CVAEError(f"k must be >= 1 (number of maps), got {k}")
+    k = whole_number(k, "k (number of maps)", minimum=1, error=CVAEError)
+    seed = whole_number(seed, "seed", error=CVAEError)
+    chunk = whole_number(chunk, "chunk (maps per batch)", minimum=1, error=CVAEError)
     pts, nrm = _object_arrays(obj)
     dev = next(model.parameters()).device
     was_training = model.training

@@ -38,6 +38,7 @@ from ..kernels import contact_map as ck
 from ..kinematics import check_pose
 from ..object_field import field_or_none
 from ..object_model import search_object
+from ..option_base import whole_number
 from ..options import PlanOptions
 from ..pregrasp import pregrasp_poses
 from ..rotations import axis_angle_to_matrix, matrix_to_r6, rotation_between
@@ -196,10 +197,9 @@ def fit_contact_map(hand: HandModel, obj: ObjectModel, target_map, num_starts: i
     opt = options or FitOptions()
     if not isinstance(opt, FitOptions):
         raise OptionsError(f"options must be a FitOptions, got {type(opt).__name__}")
-    S = int(opt.num_starts if num_starts is None else num_starts)
-    steps = int(opt.steps if steps is None else steps)
-    if S < 1 or steps < 0:
-        raise OptionsError(f"num_starts must be >= 1 and steps >= 0, got {S} and {steps}")
+    S = whole_number(opt.num_starts if num_starts is None else num_starts, "num_starts", minimum=1)
+    steps = whole_number(opt.steps if steps is None else steps, "steps")
+    seed = whole_number(seed, "seed")
     check_same_device(hand, obj)
     t0 = time.perf_counter()
     pts, nrm = object_points(obj, points, normals)

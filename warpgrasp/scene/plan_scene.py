@@ -292,7 +292,7 @@ def _check_inputs(points, normals, labels, target):
         if not np.all(np.isfinite(nrm)) or np.any(length < 1e-9):
             raise ObjectError("normals contain NaN, infinite or zero-length vectors; pass normals=None to estimate them")
         nrm = nrm / length[:, None]
-    target = int(target)
+    target = whole_number(target, "target")
     count = int((lab == target).sum())
     if count == 0:
         present = ", ".join(str(v) for v in np.unique(lab)[:20])
@@ -317,10 +317,11 @@ def plan_in_scene(hand: HandModel, points, normals, labels, target: int, num_gra
     opt = options or PlanOptions()
     if not isinstance(opt, PlanOptions):
         raise OptionsError(f"options must be a PlanOptions, got {type(opt).__name__}")
-    num_grasps = int(num_grasps)
-    if num_grasps < 0:
-        raise OptionsError(f"num_grasps must be >= 0, got {num_grasps}")
+    num_grasps = whole_number(num_grasps, "num_grasps")
     seed = whole_number(seed, "seed")
+    if isinstance(clearance, bool) or not isinstance(clearance, (int, float, np.integer, np.floating)) \
+            or not 0 <= clearance <= 0.1:  # NaN fails this too
+        raise OptionsError(f"clearance must be within [0, 0.1] m, got {clearance!r}")
     t0 = time.perf_counter()
     pts, nrm, lab, target = _check_inputs(points, normals, labels, target)
     tgt = lab == target

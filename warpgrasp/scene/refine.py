@@ -21,6 +21,7 @@ from ..errors import OptionsError
 from ..grasps import Grasps
 from ..kinematics import check_pose
 from ..object_model import search_object
+from ..option_base import whole_number
 from ..options import PlanOptions
 from ..search import PLAN_TERMS, descend, evaluate
 from ..squeeze import squeeze_refine
@@ -43,9 +44,7 @@ def refine(hand: HandModel, obj: ObjectModel, grasps, steps: int = 13, options: 
     after refinement is returned as given (metadata refine_kept_input counts them). Returns Grasps in the input
     order (not sorted) with metadata energy_before / energy_after (lists, per grasp) and their means.
     """
-    steps = int(steps)
-    if steps < 0:
-        raise OptionsError(f"steps must be >= 0, got {steps}")
+    steps = whole_number(steps, "steps")
     if options is None:
         opt = PlanOptions(**REFINE_OPTIONS)
     elif isinstance(options, PlanOptions):

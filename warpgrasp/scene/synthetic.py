@@ -28,6 +28,7 @@ import warp as wp
 
 from ..errors import ObjectError, OptionsError
 from ..kernels import raycast
+from ..option_base import whole_number
 
 __all__ = ["SceneCloud", "make_scene", "resolve_mesh", "ray_cast", "look_at", "intrinsics", "relabel_masks",
            "save_cloud", "load_cloud", "DEFAULT_OBJECTS", "TABLE_LABEL"]
@@ -248,11 +249,22 @@ def make_scene(objects=DEFAULT_OBJECTS, seed: int = 0, noise_mm: float = 0.0, er
     pixel's depth; points move along their rays. erode_px / dilate_px: relabel_masks. Points with no hit are
     dropped; the table is a `table_size` square.
     """
-    objects = [objects] if isinstance(objects, str) else list(objects)
+    objects = [objects] if isinstance(objects, (str, os.PathLike)) else list(objects or ())
     if not objects:
         raise OptionsError("make_scene needs at least one object")
-    if noise_mm < 0 or erode_px < 0 or dilate_px < 0:
-        raise OptionsError("noise_mm, erode_px and dilate_px must be >= 0")
+    if not all(isinstance(o, (str, os.PathLike)) for o in objects):
+        raise OptionsError(f"make_scene objects must be names or mesh paths, got {objects!r}")
+    seed = whole_number(seed, "seed")
+    erode_px, dilate_px = whole_number(erode_px, "erode_px"), whole_number(dilate_px, "dilate_px")
+    width, height = whole_number(width, "width", minimum=8), whole_number(height, "height", minimum=8)
+    for name, value, low, high in (("noise_mm", noise_mm, 0.0, 1e3), ("fov_deg", fov_deg, 1.0, 170.0),
+                                   ("camera_distance", camera_distance, 1e-3, 1e3),
+                                   ("elevation_deg", elevation_deg, -90.0, 90.0), ("gap", gap, 0.0, 10.0),
+                                   ("table_size", table_size, 1e-3, 1e3),
+                                   ("azimuth_deg", 0.0 if azimuth_deg is None else azimuth_deg, -1e6, 1e6)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not low <= value <= high:  # NaN fails this too
+            raise OptionsError(f"make_scene {name} must be a number within [{low:g}, {high:g}], got {value!r}")
     rng = np.random.default_rng(seed)
     resolved = [resolve_mesh(o) for o in objects]
     meshes = [r[0] for r in resolved]

@@ -193,6 +193,10 @@ def render_grid(hand, obj, grasps, path, top=None, size: int = 256, camera: str 
     size = int(size)
     if not 32 <= size <= 4096:
         raise VizInputError(f"--size must be between 32 and 4096 px, got {size}")
+    if columns is not None and (isinstance(columns, bool) or not isinstance(columns, int) or columns < 1):
+        raise VizInputError(f"--columns must be a whole number >= 1, got {columns!r}")
+    if not str(path).lower().endswith(".png"):
+        raise VizInputError(f"--out {path}: render writes a PNG; give a path ending in .png")
     if len(grasps) == 0:
         raise VizInputError("the grasp file holds no grasps")
     if len(grasps.dof_names) and tuple(grasps.dof_names) != tuple(hand.dof_names):
