@@ -61,7 +61,9 @@ def _pose_in(hand, pose):
     dev = _wp_device(hand, pose)
     p32 = pose.detach().to(torch.float32).contiguous()
     a1, a2 = p32[:, 3:6], p32[:, 6:9]
-    bad = ~torch.isfinite(p32).all(dim=1) | (torch.linalg.norm(torch.linalg.cross(a1, a2), dim=1) < 1e-9)
+    n1, cross = torch.linalg.norm(a1, dim=1), torch.linalg.norm(torch.linalg.cross(a1, a2), dim=1)
+    degenerate = (n1 < 1e-9) | (cross < 1e-9 * torch.clamp(n1 * torch.linalg.norm(a2, dim=1), min=1e-30))
+    bad = ~torch.isfinite(p32).all(dim=1) | degenerate  # kinematics.check_pose's rule
     if len(p32) and bool(bad.any()):  # one host sync; NaN or a zero rotation would come back as NaN maps
         row = int(torch.nonzero(bad)[0, 0])
         raise OptionsError(f"pose row {row} has NaN / infinite values or a degenerate rotation (columns 3..8 zero "
