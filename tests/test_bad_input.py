@@ -449,3 +449,16 @@ def test_loaders_and_planner_name_wrong_argument_types(jaw, tmp_path):
         wg.contact_map(jaw, cube, np.array([[0, 0, 0.1, 1, 0, 0, 0, 1, 0, 0.0]]), sharpness=float("nan"))
     g = wg.plan(jaw, cube, 1, seed=0, options=wg.PlanOptions(outer_steps=1, inner_steps=2))
     np.testing.assert_allclose(wg.contact_map(jaw, cube, g), wg.contact_map(jaw, cube, g.pose))
+
+
+def test_grasps_of_other_joints_are_refused_alike(jaw):
+    """validate, relax and contact_map share one rule: a Grasps must name the hand's joints (its label may differ)."""
+    cube = wg.load_object("cube", device="cpu")
+    g = wg.plan(jaw, cube, 1, seed=0, options=wg.PlanOptions(outer_steps=1, inner_steps=2))
+    other = wg.Grasps("other", tuple(f"x{i}" for i in range(jaw.dof)), g.pose)
+    for call in (lambda: wg.validate(jaw, cube, other), lambda: wg.relax(jaw, cube, other),
+                 lambda: wg.contact_map(jaw, cube, other)):
+        with pytest.raises(GraspFileError, match="the grasps are for hand 'other' \\(joints differ"):
+            call()
+    renamed = wg.Grasps("renamed", tuple(jaw.dof_names), g.pose)
+    assert wg.contact_map(jaw, cube, renamed).shape == (1, 2048)

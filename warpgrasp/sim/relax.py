@@ -127,14 +127,18 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
     """
     t0 = time.perf_counter()
     copt = check_options if check_options is not None else PlanOptions()
-    src = grasps if isinstance(grasps, Grasps) else Grasps(hand.name, tuple(hand.dof_names), grasp_poses(hand, grasps))
+    if isinstance(grasps, Grasps):
+        grasp_poses(hand, grasps)  # checked: a Grasps must name the hand's joints
+        src = grasps
+    else:
+        src = Grasps(hand.name, tuple(hand.dof_names), grasp_poses(hand, grasps))
     before = src.penetration_mm
     pose, moved = relax_joints(hand, obj, src.pose, device, options)
     opt = options or SimOptions()
     meta = dict(src.metadata)
     if len(pose) == 0:
         meta["relax"] = {"seconds": time.perf_counter() - t0}
-        return Grasps(src.hand_name or hand.name, tuple(hand.dof_names), pose, metadata=meta)
+        return Grasps(hand.name, tuple(hand.dof_names), pose, metadata=meta)
     chk = final_check(hand, obj, pose, copt)
     energy, terms = evaluate_energy(hand, obj, pose, copt)  # DiPGrasp energies with check_options' weights
     terms.update(self_penetration_mm=chk["self_penetration_mm"], opposition=chk["opposition"])
@@ -151,5 +155,5 @@ def relax(hand, obj, grasps, device=None, options: SimOptions | None = None,
     meta["relax"] = {"seconds": time.perf_counter() - t0, "relax_time": opt.relax_time,
                      "penetration_mm_before": np.asarray(before, dtype=np.float64).tolist(),
                      "max_object_motion_m": float(np.max(moved)), "wrist": "fixed"}
-    return Grasps(src.hand_name or hand.name, tuple(hand.dof_names), pose, energy, terms, chk["penetration_mm"],
+    return Grasps(hand.name, tuple(hand.dof_names), pose, energy, terms, chk["penetration_mm"],
                   chk["contact_count"], valid, pregrasp, squeeze, meta)

@@ -31,8 +31,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..errors import GraspFileError, OptionsError
-from ..grasps import Grasps
+from ..errors import OptionsError
 from .options import SimOptions
 
 __all__ = ["Scene", "get_scene", "clear_cache", "clear_scenes", "object_collision_parts", "parts_cache_dir", "object_inertials", "grasp_poses",
@@ -43,16 +42,11 @@ __all__ = ["Scene", "get_scene", "clear_cache", "clear_scenes", "object_collisio
 # inputs
 # ---------------------------------------------------------------------------------------------------------------------
 def grasp_poses(hand, grasps, what: str = "grasps") -> np.ndarray:
-    """[B, 9 + dof] float64 poses of a Grasps (checked against the hand) or of a pose array."""
+    """[B, 9 + dof] float64 poses of a Grasps or of a pose array, checked against the hand (kinematics.check_pose:
+    a Grasps must name the hand's joints)."""
     from ..kinematics import check_pose
 
-    if isinstance(grasps, Grasps):
-        if grasps.hand_name and grasps.hand_name != hand.name and tuple(grasps.dof_names) != tuple(hand.dof_names):
-            raise GraspFileError(f"grasps are for hand '{grasps.hand_name}', not '{hand.name}'")
-        pose = grasps.pose
-    else:
-        pose = grasps
-    return check_pose(hand, pose, what)
+    return check_pose(hand, grasps, what)
 
 
 def resolve_backend(opt: SimOptions, device) -> tuple[str, str]:
