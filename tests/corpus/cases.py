@@ -71,8 +71,8 @@ CASES = [
          repair="loaded; unit warning"),
     Case("garbage_stl", "object", "garbage.stl", E, OBE, r"garbage\.stl"),
     Case("missing_file", "object", "no_such_object.stl", E, OBE, r"object file not found"),
-    Case("scale_zero", "object_scale", 0.0, E, OBE, r"scale must be a positive number"),
-    Case("scale_nan", "object_scale", float("nan"), E, OBE, r"scale must be a positive number"),
+    Case("scale_zero", "object_scale", 0.0, E, OBE, r"scale must be a finite number > 0"),
+    Case("scale_nan", "object_scale", float("nan"), E, OBE, r"scale must be a finite number > 0"),
     # loads within 60 s (measured 23-27 s on 2 shared cores); the search then runs on a 4,000-face decimated copy
     Case("torus_2m", "object_big", "torus_2m.ply", OK, slow=True, timeout=240),
     # ----------------------------------------------------------------------------------------- point clouds
