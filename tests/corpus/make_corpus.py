@@ -168,6 +168,12 @@ def make_urdfs(out: str) -> None:
     w("urdf_short_axis.urdf", urdf(two, [{**J1, "axis": "0 1"}, J2]))
     w("urdf_limits_inverted.urdf", urdf(two, [{**J1, "lower": 1, "upper": -1}, J2]))
     w("urdf_limits_missing.urdf", urdf(two, [{**J1, "no_limit": True}, J2]))
+    w("urdf_limits_equal.urdf", urdf(two, [{**J1, "lower": 0.3, "upper": 0.3}, J2]))
+    w("urdf_limits_equal_leader.urdf", urdf(two, [{**J1, "lower": 0.3, "upper": 0.3}, {**J2, "mimic": "j1"},
+                                                  {"name": "j3", "type": "revolute", "parent": "palm", "child": "f3"}]
+                                            ).replace('<link name="f2">', LINK.format(n="f3") + '<link name="f2">'))
+    w("urdf_mesh_scale_zero.urdf", urdf(two, [J1, J2], mesh_link.replace(
+        'filename="package://corpus_hand/meshes/finger.stl"', 'filename="duplicate_faces.obj" scale="1 0 1"')))
     w("urdf_limits_not_numbers.urdf", urdf(two, [{**J1, "lower": "abc"}, J2]))
     w("urdf_limits_infinite.urdf", urdf(two, [{**J1, "lower": "-inf"}, J2]))
     w("urdf_nan_origin.urdf", urdf(two, [{**J1, "xyz": "nan 0 0.04"}, J2]))
