@@ -388,11 +388,10 @@ def test_counts_and_seeds_outside_plan_are_checked(jaw):
         with pytest.raises(OptionsError, match=message):
             wg.fit_contact_map(jaw, cube, target, steps=1, **{"num_starts": 1, **kw})
     for kw, message in ((dict(seed=-1), "seed must be >= 0"), (dict(width=0), "width must be >= 8"),
-                        (dict(fov_deg=180.0), r"fov_deg must be a number within \[1, 170\]"),
-                        (dict(noise_mm=float("nan")), "noise_mm must be a number"),
+                        (dict(fov_deg=180.0), r"make_scene fov_deg must be a number within \[1, 170\]"),
+                        (dict(noise_mm=float("nan")), "make_scene noise_mm must be a number"),
                         (dict(objects=[3]), "objects must be names or mesh paths")):
-        with pytest.raises(OptionsError, match=f"make_scene {message}" if "must be a number" in message
-                           else message):
+        with pytest.raises(OptionsError, match=message):
             make_scene(**{"objects": ["cube"], **kw})
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import warp as wp
 
 from .errors import ObjectError, OptionsError
+from .option_base import is_number
 from .kernels import contact_map as ck
 from .kinematics import forward_kinematics, to_pose_array, transform_samples
 from .types import HandModel, ObjectModel
@@ -99,8 +100,7 @@ def contact_map(hand: HandModel, obj: ObjectModel, pose, points=None, normals=No
     if hand.device != obj.device:
         raise OptionsError(f"hand is on '{hand.device}' but object on '{obj.device}'; load both on one device")
     for name, value, low in (("gamma", gamma, 0.0), ("sharpness", sharpness, 1e-12)):  # gamma 0: plain distance
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                or not (np.isfinite(value) and value >= low):
+        if not is_number(value) or not (np.isfinite(value) and value >= low):
             raise OptionsError(f"{name} must be a finite number {'>= 0' if low == 0 else '> 0'}, got {value!r}")
     pts, nrm = object_points(obj, points, normals)
     pose_wp = to_pose_array(hand, pose)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import HandSpecError
+from .option_base import is_number
 
 __all__ = ["HandSpec", "read_spec", "infer_spec", "SPEC_KEYS"]
 
@@ -77,8 +78,7 @@ def _numbers(source: str, key: str, value, count: int | None = None) -> np.ndarr
 
 
 def _whole_number(source: str, key: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not np.isfinite(value) or value != int(value):
+    if not is_number(value) or not np.isfinite(value) or value != int(value):
         raise HandSpecError(f"{source}: {key} must be a whole number; got {value!r}")
     return int(value)
 
@@ -99,11 +99,11 @@ def build_spec(raw: dict, desc, dof_names, lower, upper, source: str) -> HandSpe
     if palm not in links:
         raise HandSpecError(f"{source}: palm_link '{palm}' is not a link of {desc.path}")
     axis = _numbers(source, "approach_axis", get("approach_axis"), 3)
-    if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+    if not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
         raise HandSpecError(f"{source}: approach_axis must be 3 finite numbers, not all zero; got {axis.tolist()}")
     axis = axis / np.linalg.norm(axis)
     offset = tuple(_numbers(source, "palm_offset", get("palm_offset"), 2).tolist())
-    if len(offset) != 2 or not (0 <= offset[0] <= offset[1]):
+    if not (0 <= offset[0] <= offset[1]):
         raise HandSpecError(f"{source}: palm_offset must be [min, max] with 0 <= min <= max; got {list(offset)}")
     poses = {}
     for key in ("open_pose", "closed_pose"):

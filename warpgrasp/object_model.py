@@ -9,6 +9,7 @@ import numpy as np
 import warp as wp
 
 from .errors import ObjectError
+from .option_base import is_number
 from .devices import resolve_device
 from .sampling import farthest_point_sampling, sample_surface_fps
 from .types import ObjectModel
@@ -146,8 +147,7 @@ def _face_cross(mesh) -> np.ndarray:
 
 def _check_positive(name: str, value) -> float:
     """value as a finite float > 0, or an ObjectError that names it."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not (np.isfinite(value) and value > 0):
+    if not is_number(value) or not (np.isfinite(value) and value > 0):
         raise ObjectError(f"{name} must be a finite number > 0, got {value!r}")
     return float(value)
 
@@ -158,8 +158,7 @@ MAX_SAMPLES = 16384
 
 
 def _check_count(value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not np.isfinite(value) or value != int(value) or value < 1:
+    if not is_number(value) or not np.isfinite(value) or value != int(value) or value < 1:
         raise ObjectError(f"num_samples must be a whole number >= 1, got {value!r}")
     if value > MAX_SAMPLES:
         raise ObjectError(f"num_samples must be at most {MAX_SAMPLES:,} (farthest point sampling grows with the "

@@ -20,9 +20,12 @@ import dataclasses
 import math
 from typing import TypeVar
 
+import numpy as np
+
 from .errors import OptionsError
 
-__all__ = ["Options", "check_numbers", "check_positive", "check_nonnegative", "check_within", "whole_number"]
+__all__ = ["Options", "check_numbers", "check_positive", "check_nonnegative", "check_within", "whole_number",
+           "is_number"]
 
 T = TypeVar("T", bound="Options")
 
@@ -85,6 +88,12 @@ def check_within(opts, names, low: float = 0.0, high: float = 1.0) -> None:
         if not low <= getattr(opts, name) <= high:
             raise OptionsError(f"{type(opts).__name__}.{name} must be within [{low:g}, {high:g}], "
                                f"got {getattr(opts, name)}")
+
+
+def is_number(value) -> bool:
+    """value is a real number (int, float or numpy scalar; not a bool, a string or an array). NaN passes: range
+    tests (`low <= value <= high`) refuse it."""
+    return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
 
 
 def whole_number(value, name: str, minimum: int = 0, error=OptionsError) -> int:

@@ -24,12 +24,6 @@ REFINE_EXAMPLES = """examples:
 """
 
 
-def _plan_options(steps):
-    from warpgrasp.options import options_for_steps
-
-    return options_for_steps(steps)
-
-
 def cmd_make_scene(args) -> int:
     from warpgrasp.errors import OptionsError
     from warpgrasp.scene import make_scene
@@ -56,6 +50,7 @@ def cmd_plan_scene(args) -> int:
 
     import warpgrasp as wg
     from warpgrasp.errors import OptionsError
+    from warpgrasp.options import options_for_steps
     from warpgrasp.scene import load_cloud, plan_in_scene
 
     if args.num < 1:
@@ -64,7 +59,7 @@ def cmd_plan_scene(args) -> int:
     hand = wg.load_hand(args.hand, device=args.device)
     t0 = time.perf_counter()
     grasps = plan_in_scene(hand, cloud.points, cloud.normals, cloud.labels, args.target, args.num, seed=args.seed,
-                           options=_plan_options(args.steps), table_plane=cloud.table_plane,
+                           options=options_for_steps(args.steps), table_plane=cloud.table_plane,
                            viewpoint=cloud.camera_position)
     grasps.metadata.update(cloud=args.cloud)
     seconds = time.perf_counter() - t0

@@ -37,8 +37,9 @@ from ..kernels import checks as check_kernels
 from ..kernels import scene as scene_kernels
 from ..kinematics import forward_kinematics, hand_samples, to_pose_array, transform_samples
 from ..object_model import estimate_normals, object_from_points
+from ..option_base import is_number, whole_number
 from ..options import PlanOptions
-from ..planner import plan_metadata, whole_number
+from ..planner import plan_metadata
 from ..pregrasp import pregrasp_poses
 from ..squeeze_force import squeeze_targets
 from ..search import PLAN_TERMS, SCENE_TERMS, chunk_size, chunks, descend, evaluate
@@ -319,8 +320,7 @@ def plan_in_scene(hand: HandModel, points, normals, labels, target: int, num_gra
         raise OptionsError(f"options must be a PlanOptions, got {type(opt).__name__}")
     num_grasps = whole_number(num_grasps, "num_grasps")
     seed = whole_number(seed, "seed")
-    if isinstance(clearance, bool) or not isinstance(clearance, (int, float, np.integer, np.floating)) \
-            or not 0 <= clearance <= 0.1:  # NaN fails this too
+    if not is_number(clearance) or not 0 <= clearance <= 0.1:  # NaN fails this too
         raise OptionsError(f"clearance must be within [0, 0.1] m, got {clearance!r}")
     t0 = time.perf_counter()
     pts, nrm, lab, target = _check_inputs(points, normals, labels, target)

@@ -28,7 +28,7 @@ import warp as wp
 
 from ..errors import ObjectError, OptionsError
 from ..kernels import raycast
-from ..option_base import whole_number
+from ..option_base import is_number, whole_number
 
 __all__ = ["SceneCloud", "make_scene", "resolve_mesh", "ray_cast", "look_at", "intrinsics", "relabel_masks",
            "save_cloud", "load_cloud", "DEFAULT_OBJECTS", "TABLE_LABEL"]
@@ -262,8 +262,7 @@ def make_scene(objects=DEFAULT_OBJECTS, seed: int = 0, noise_mm: float = 0.0, er
                                    ("elevation_deg", elevation_deg, -90.0, 90.0), ("gap", gap, 0.0, 10.0),
                                    ("table_size", table_size, 1e-3, 1e3),
                                    ("azimuth_deg", 0.0 if azimuth_deg is None else azimuth_deg, -1e6, 1e6)):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                or not low <= value <= high:  # NaN fails this too
+        if not is_number(value) or not low <= value <= high:  # NaN fails this too
             raise OptionsError(f"make_scene {name} must be a number within [{low:g}, {high:g}], got {value!r}")
     rng = np.random.default_rng(seed)
     resolved = [resolve_mesh(o) for o in objects]
